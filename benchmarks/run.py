@@ -168,7 +168,7 @@ def main(argv: list[str] | None = None) -> int:
     duration, repeats = (2.0, 1) if args.quick else (60.0, 3)
     sizes, min_substeps = ((1, 10), 10_000) if args.quick else ((1, 100, 10_000), 20_000_000)
     rows = [slewing_benchmark(name, duration, repeats)
-            for name in ("fs3510-paper", "fs3510-physical")]
+            for name in ("fs3510-paper", "fs3510-physical", "fs3510-realistic")]
     batch = [batch_benchmark("fs3510-physical", n, min_substeps, repeats) for n in sizes]
     print(f"{'set':16s} {'substeps':>8s} {'python ticks/s':>15s} {'solve_ivp ticks/s':>18s} "
           f"{'py/ivp':>7s} {'compiled ticks/s':>17s} {'jit/py':>7s} {'jit/ivp':>8s}")

@@ -124,7 +124,7 @@ def test_dp_cli_writes_everything(tmp_path: Path) -> None:
     assert table.num_rows == 1201  # 10 Hz for 120 s, t = 0 included
     metrics = json.loads((out / "metrics.json").read_text())["metrics"]
     for key in ("rms_position_error_m", "max_position_error_m", "max_heading_error_deg",
-                "time_outside_footprint_s", "thruster_energy_MJ", "total_azimuth_travel_deg",
+                "time_outside_footprint_s", "shaft_energy_MJ", "total_azimuth_travel_deg",
                 "rms_allocation_shortfall_force_kN"):
         assert key in metrics
     assert not list(out.glob("*.tmp"))
@@ -223,7 +223,7 @@ def test_metrics_are_consistent() -> None:
     m = dp_metrics(run)
     assert m["max_position_error_m"] >= m["rms_position_error_m"] >= 0.0
     assert 0.0 <= m["time_outside_footprint_s"] <= 400.0 - sc.metrics_start_s + 0.1
-    assert m["thruster_energy_MJ"] > 0.0
+    assert m["shaft_energy_MJ"] > 0.0
     assert m["rms_allocation_shortfall_force_kN"] >= 0.0
 
 

@@ -317,6 +317,37 @@ def test_wave_drift_force_directions(ship: VesselParams) -> None:
                                2.0 * wave_drift_forces_b(1.0, 0.4, 0.1, ship), rtol=1e-12)
 
 
+def test_wave_drift_follows_the_sin_squared_of_the_incidence(ship: VesselParams) -> None:
+    """Faltinsen (1990), ch. 5: the short-wave drift on a wall goes with sin^2 of the angle
+    between the waves and the wall, so Y(alpha) = Y(90 deg) sin(alpha)|sin(alpha)| and
+    X(alpha) = X(0) cos(alpha)|cos(alpha)|. At 30 deg: 0.25 of the beam sway drift (the former
+    sin alpha gave 0.5) and 0.75 of the head surge drift. Rounding only: rel 1e-12."""
+    beam = wave_drift_forces_b(1.0, math.pi / 2, 0.0, ship)
+    head = wave_drift_forces_b(1.0, 0.0, 0.0, ship)
+    at30 = wave_drift_forces_b(1.0, math.radians(30.0), 0.0, ship)
+    assert at30[1] == pytest.approx(0.25 * beam[1], rel=1e-12)
+    assert at30[0] == pytest.approx(0.75 * head[0], rel=1e-12)
+    at60 = wave_drift_forces_b(1.0, math.radians(60.0), 0.0, ship)
+    assert at60[0] == pytest.approx(0.25 * head[0], rel=1e-12)
+    assert at60[1] == pytest.approx(0.75 * beam[1], rel=1e-12)
+
+
+@pytest.mark.parametrize("alpha_deg", [10.0, 30.0, 45.0, 75.0, 120.0, 160.0])
+def test_wave_drift_symmetries(ship: VesselParams, alpha_deg: float) -> None:
+    """Port-starboard: X even, Y and N odd in alpha. Bow-stern (alpha -> pi - alpha): X odd,
+    Y even, N odd (sin 2alpha). The force always points down-wave: X cos(alpha) <= 0 and
+    Y sin(alpha) <= 0. Only the heading relative to the waves counts."""
+    a = math.radians(alpha_deg)
+    f = wave_drift_forces_b(1.0, a, 0.0, ship)
+    mirror = wave_drift_forces_b(1.0, -a, 0.0, ship)
+    np.testing.assert_allclose(mirror, f * np.array([1.0, -1.0, -1.0]), rtol=1e-12, atol=1e-9)
+    flip = wave_drift_forces_b(1.0, math.pi - a, 0.0, ship)
+    np.testing.assert_allclose(flip, f * np.array([-1.0, 1.0, -1.0]), rtol=1e-12, atol=1e-6)
+    assert f[0] * math.cos(a) <= 0.0 and f[1] * math.sin(a) <= 0.0
+    np.testing.assert_allclose(wave_drift_forces_b(1.0, a + 0.3, 0.3, ship), f, rtol=1e-12,
+                               atol=1e-6)
+
+
 def test_environment_force_is_wind_plus_drift(ship: VesselParams) -> None:
     s = build_environment(environment_from_table(ROUGH), ship, 50.0, 1.0, seed=4)
     eta, nu = np.array([3.0, -2.0, 0.5]), np.array([0.3, -0.1, 0.004])

@@ -41,9 +41,9 @@ def ship() -> VesselParams:
 
 @pytest.fixture(scope="module")
 def linear_ship(ship: VesselParams) -> VesselParams:
-    """The same vessel with the quadratic damping switched off (only D_L remains)."""
+    """The same vessel with the quadratic current load switched off (only D_L remains)."""
     return dataclasses.replace(ship, damping=dataclasses.replace(
-        ship.damping, surge_quadratic_kg_per_m=0.0, cross_flow_drag_coefficient=0.0))
+        ship.damping, current_surge_coefficient=0.0, cross_flow_drag_coefficient=0.0))
 
 
 def _simulate(eta: Any, nu: Any, p: VesselParams, h: float, steps: int,
@@ -224,7 +224,8 @@ velocities = st.tuples(st.floats(-3.0, 3.0), st.floats(-2.0, 2.0), st.floats(-0.
 @given(nu=velocities)
 def test_power_of_the_unforced_vessel_is_never_positive(ship: VesselParams,
                                                         nu: tuple[float, float, float]) -> None:
-    """dE/dt = nu^T M nu_dot = -nu^T (D_L nu + d_n(nu)) <= 0 (C skew-symmetric). The bound
+    """With no current nu_r = nu and dE/dt = nu^T M nu_dot = -nu^T (D_L nu + d_c(nu)) <= 0
+    (C skew-symmetric). The bound
     allows float rounding of the products: 1e-9 of the dissipated power."""
     _, nu_dot = vessel_derivatives(ZERO3, nu, ZERO3, NO_CURRENT, ship)
     power = float(np.asarray(nu) @ mass_matrix(ship) @ nu_dot)
@@ -244,17 +245,31 @@ def test_kinetic_energy_never_increases(ship: VesselParams, nu: tuple[float, flo
     assert np.all(np.diff(e) <= 1e-12 * e[:-1] + 1e-9)
 
 
-def test_relative_kinetic_energy_decays_in_a_constant_current(ship: VesselParams) -> None:
-    """With a constant current the same holds for nu_r (Fossen 2021, Property 10.1), and the
-    unforced vessel ends up drifting with the water: its velocity over ground -> v_c^n."""
-    cur = np.array([0.3, -0.4])
-    etas, nus = _simulate([0.0, 0.0, 0.7], [1.0, 0.5, 0.02], ship, 1.0, 1500, current=cur)
-    e_rel = np.array([kinetic_energy_J(n - current_b(e[2], cur), ship)
-                      for e, n in zip(etas, nus, strict=True)])
-    assert np.all(np.diff(e_rel) <= 1e-12 * e_rel[:-1] + 1e-9)
-    ground = rotation(etas[-1, 2]) @ nus[-1]
-    np.testing.assert_allclose(ground[:2], cur, atol=1e-4)  # e^-13 of the initial 1 m/s
-    assert abs(nus[-1, 2]) < 1e-6
+def test_quadratic_load_terms_only_dissipate_relative_flow(ship: VesselParams) -> None:
+    """nu_r . d_c(nu_r) >= 0 for any relative velocity (the OCIMF surge term is
+    k |u_r| u_r^2 >= 0 and the strip integral int (v_r + x r)^2 |v_r + x r| dx >= 0)."""
+    rng = np.random.default_rng(3)
+    for nu_r in rng.uniform([-3.0, -3.0, -0.05], [3.0, 3.0, 0.05], (500, 3)):
+        assert float(nu_r @ nonlinear_damping(nu_r, ship)) >= 0.0
+
+
+def test_free_vessel_in_a_head_current_drifts_to_the_load_balance(ship: VesselParams) -> None:
+    """D_L acts on nu and the current load on nu_r, so the unforced vessel no longer drifts
+    with the water: in a current along its heading it stays in pure surge (v = r = 0 by
+    symmetry) and settles where d11 u = k (u_c - u)^2, k = 1/2 rho L_pp T C_Xc, i.e.
+    u = ((2 k u_c + d11) - sqrt((2 k u_c + d11)^2 - 4 k^2 u_c^2)) / (2 k) = 0.024 m/s in a
+    0.5 m/s current (the former D_L nu_r gave u -> u_c). The time constant
+    m11 / (d11 + 2 k |u_r|) is ~100 s, so after 1500 s the gap is e^-15 of the start."""
+    uc = 0.5
+    etas, nus = _simulate(ZERO3, ZERO3, ship, 1.0, 1500, current=np.array([uc, 0.0]))
+    k = ship.constants.current_surge_factor_kg_per_m
+    d11 = linear_damping(ship)[0, 0]
+    b = 2.0 * k * uc + d11
+    u_ss = (b - math.sqrt(b * b - 4.0 * k * k * uc * uc)) / (2.0 * k)
+    assert 0.0 < u_ss < 0.1 * uc
+    assert nus[-1, 0] == pytest.approx(u_ss, rel=1e-6)
+    assert np.all(np.diff(nus[:, 0]) >= 0.0)  # monotone approach from rest
+    assert np.all(nus[:, 1:] == 0.0) and np.all(etas[:, 1:] == 0.0)
 
 
 # --------------------------------------------------------------------------- RK4 order

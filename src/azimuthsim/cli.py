@@ -254,6 +254,14 @@ SeedOpt = Annotated[
 ]
 
 
+SlewingParamsOpt = Annotated[
+    str | None,
+    typer.Option("--slewing-params", help="Slewing parameter set of every hydraulic azimuth "
+                 "(fs3510-realistic, fs3510-paper, fs3510-physical or FILE.toml); default: the "
+                 "layout's (fs3510-realistic for HYSY 286)."),
+]
+
+
 def _check_dp_args(duration_s: float | None, out: Path) -> None:
     if duration_s is not None:
         finite("--duration-s", duration_s)
@@ -278,9 +286,14 @@ def dp(
         str, typer.Option("--engine", help="Inner loop: compiled (numba) or python (the "
                                            "readable path, same answers, slower).")
     ] = "compiled",
+    slewing_params: SlewingParamsOpt = None,
 ) -> None:
     """Run a DP scenario: vessel, environment, DP controller, allocation, thrusters."""
     _check_dp_args(duration_s, out)
+    if slewing_params is not None:
+        from azimuthsim.params import load_params
+
+        load_params(slewing_params)  # refused before anything runs
     from azimuthsim.dp.metrics import dp_metrics
     from azimuthsim.dp.report import run_outputs
     from azimuthsim.dp.scenario import load_scenario
@@ -291,7 +304,7 @@ def dp(
     with progress_bar(1, "dp") as prog:
         task = prog.add_task("", total=total)
         run = simulate_dp(sc, thrusters=thrusters, allocator=allocator, duration_s=duration_s,
-                          seed=seed, engine=engine,
+                          seed=seed, engine=engine, slewing_params=slewing_params,
                           progress=lambda t: prog.update(task, completed=t,
                                                          description=f"{t:.0f} s"))
     make_out_dir(out)
@@ -310,9 +323,14 @@ def dp_compare(
     out: Annotated[Path, typer.Option("--out", help="Directory for the comparison.")],
     duration_s: DpDurationOpt = None,
     seed: SeedOpt = None,
+    slewing_params: SlewingParamsOpt = None,
 ) -> None:
     """Compare ideal/pinv, hydraulic/pinv, hydraulic/qp and hydraulic/qp-slew on a scenario."""
     _check_dp_args(duration_s, out)
+    if slewing_params is not None:
+        from azimuthsim.params import load_params
+
+        load_params(slewing_params)  # refused before anything runs
     from azimuthsim.dp.report import COMPARE_CONFIGS, compare_runs, comparison_outputs
     from azimuthsim.dp.scenario import load_scenario
 
@@ -326,7 +344,8 @@ def dp_compare(
             done[label] = t
             prog.update(task, completed=sum(done.values()), description=label)
 
-        runs = compare_runs(sc, duration_s=duration_s, seed=seed, progress=tick)
+        runs = compare_runs(sc, duration_s=duration_s, seed=seed, progress=tick,
+                            slewing_params=slewing_params)
     make_out_dir(out)
     _files, md = comparison_outputs(runs, out)
     typer.echo(md)

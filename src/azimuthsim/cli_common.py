@@ -17,7 +17,8 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 ParamsOpt = Annotated[
     str,
-    typer.Option("--params", help="Parameter set: fs3510-paper, fs3510-physical or FILE.toml."),
+    typer.Option("--params", help="Parameter set: fs3510-paper, fs3510-physical, "
+                              "fs3510-realistic or FILE.toml."),
 ]
 
 HealthyOpt = Annotated[

@@ -30,7 +30,12 @@ from azimuthsim.slewing.plant import (
     plant_constants,
     rk4_advance,
 )
-from azimuthsim.slewing.slewing_system import OuterCommand, inner_update, outer_update
+from azimuthsim.slewing.slewing_system import (
+    OuterCommand,
+    inner_update,
+    outer_update,
+    swash_limit,
+)
 from azimuthsim.timing import NS_PER_S, Clock
 
 Setpoint = Callable[[float], float]
@@ -159,7 +164,7 @@ def _simulate_step_compiled(p: SlewingParams, s: StepScenario) -> SlewingRun:
     x_end = np.empty(4)
     stop = step_kernel(
         x0, float(s.target_rad), bool(s.optimize), k_gear, p.controller.schedule_threshold_rad,
-        near, far, p.pump.swash_limit_rad, float(s.load_torque_Nm), disp, c, h,
+        near, far, swash_limit(p, n_motors), float(s.load_torque_Nm), disp, c, h,
         p.numerics.substeps, clock.ratio, n_ticks, speed_bound(p, n_motors), out, x_end,
         s.command_delay_periods,
     )
@@ -207,6 +212,7 @@ def simulate(p: SlewingParams, s: StepScenario, setpoint: Setpoint,
     clock, n_ticks, n_motors, c, disp, k_gear, h = _setup(p, s)
     substeps = p.numerics.substeps
     bound = speed_bound(p, n_motors)
+    alpha_max = swash_limit(p, n_motors)
     if advance is None:
         def advance(x: PlantState, u: float, tl: float, d: float, _t: float, dt: float
                     ) -> PlantState:
@@ -228,7 +234,7 @@ def simulate(p: SlewingParams, s: StepScenario, setpoint: Setpoint,
                 command = fresh  # the first command is in place from t = 0 in any case
             if len(delayed) > s.command_delay_periods:
                 command = delayed.popleft()
-        alpha_d = inner_update(command, x.motor_angle_rad, x.motor_speed_rad_per_s, p)
+        alpha_d = inner_update(command, x.motor_angle_rad, x.motor_speed_rad_per_s, alpha_max)
         f = flows(x.swash_rad, x.pressure_Pa, x.motor_speed_rad_per_s, disp, c)
         out["t"][k] = t
         out["sp"][k] = sp

@@ -539,17 +539,24 @@ def wave_drift_force(drift_m2: float, wave_from_n_rad: float, psi_rad: float,
     """Wave drift force (X, Y, N) in b for an effective squared amplitude ``drift_m2``.
 
     With alpha = beta_from - psi (0: head seas, +pi/2: from starboard) and q = 1/2 rho g drift:
-      X = -c_x q B cos alpha,  Y = -c_y q L sin alpha,  N = -c_n q L^2 sin(2 alpha)
-    (short-wave drift asymptote of Faltinsen 1990, ch. 5, with the transfer R(omega) inside
-    ``drift_m2``; the yaw moment turns the ship towards beam seas).
+      X = -c_x q B cos(alpha) |cos(alpha)|,  Y = -c_y q L sin(alpha) |sin(alpha)|,
+      N = -c_n q L^2 sin(2 alpha).
+    X and Y are the short-wave (wall-sided, full reflection) drift asymptote of Faltinsen 1990,
+    ch. 5: the mean drift force on a wall per unit length is 1/2 rho g zeta_a^2 sin^2 of the
+    angle between the incident waves and the wall, so a side of length L meets the waves with
+    sin^2(alpha), the bow (projected width B) with cos^2(alpha); the sign keeps the force pushing
+    down-wave. The transfer R(omega) is inside ``drift_m2``. The yaw moment's sin(2 alpha) is an
+    assumed shape (no source), which turns the ship towards beam seas.
     """
     q = 0.5 * k.water_density_kg_per_m3 * k.gravity_m_per_s2 * drift_m2
     if q == 0.0:
         return 0.0, 0.0, 0.0
     alpha = wave_from_n_rad - psi_rad
+    ca, sa = math.cos(alpha), math.sin(alpha)
     length = k.length_pp_m
-    return (-k.drift_surge_coefficient * q * k.beam_m * math.cos(alpha),
-            -k.drift_sway_coefficient * q * length * math.sin(alpha),
+    # Faltinsen (1990), ch. 5: sin^2 of the incidence angle on each face, sign kept.
+    return (-k.drift_surge_coefficient * q * k.beam_m * ca * abs(ca),
+            -k.drift_sway_coefficient * q * length * sa * abs(sa),
             -k.drift_yaw_coefficient * q * length**2 * math.sin(2.0 * alpha))
 
 

@@ -23,16 +23,23 @@ import numpy as np
 
 from azimuthsim.dp.environment import environment_force
 from azimuthsim.dp.layout import thruster_force
+from azimuthsim.dp.steering_load import motor_load_torque, steering_torque
 from azimuthsim.dp.thrusters import (
+    HYDRAULIC_AZIMUTH,
+    RHO_WATER_KG_PER_M3,
     TUNNEL,
+    _plant_constants_row,
     advance_fleet,
-    ideal_power,
+    shaft_power,
     thrust_from_speed,
 )
 from azimuthsim.dp.vessel import VesselConstants, rk4_vessel_step
 from azimuthsim.jit import jitable
 from azimuthsim.slewing.azimuth_optimizer import shortest_rotation
 from azimuthsim.slewing.kernels import KERNEL_OPTIONS
+from azimuthsim.slewing.pd_controller import Gains
+from azimuthsim.slewing.plant import PlantState
+from azimuthsim.slewing.reach import slew_window
 
 BASE_COLUMNS = (
     "time_s", "north_m", "east_m", "heading_rad", "surge_m_per_s", "sway_m_per_s",
@@ -42,7 +49,7 @@ BASE_COLUMNS = (
     "tau_env_n_Nm", "shortfall_x_N", "shortfall_y_N", "shortfall_n_Nm",
 )
 THRUSTER_COLUMNS = ("azimuth_cmd_rad", "azimuth_rad", "thrust_cmd_N", "thrust_N",
-                    "pressure_Pa", "power_W", "available")
+                    "pressure_Pa", "shaft_power_W", "available", "load_torque_Nm")
 """Per thruster, after the base columns: ``{name}_{column}``."""
 
 
@@ -71,7 +78,8 @@ def record_row(
     tau_cmd: np.ndarray, shortfall: np.ndarray, env_force: tuple[float, float, float],
     thrust_N: np.ndarray, kind: np.ndarray, azimuth_rad: np.ndarray, fixed_angle_rad: np.ndarray,
     x_m: np.ndarray, y_m: np.ndarray, azimuth_cmd_rad: np.ndarray, thrust_cmd_N: np.ndarray,
-    slewing: np.ndarray, propeller_diameter_m: np.ndarray, available: np.ndarray,
+    slewing: np.ndarray, propeller_diameter_m: np.ndarray, figure_of_merit: np.ndarray,
+    available: np.ndarray, load_torque_Nm: np.ndarray,
 ) -> None:
     """Fill ``out[row]`` in the order of :func:`column_names`; ``x`` = (eta, nu)."""
     o = out[row]
@@ -93,9 +101,59 @@ def record_row(
         o[c + 2] = thrust_cmd_N[i]
         o[c + 3] = thrust_N[i]
         o[c + 4] = slewing[i, 1]
-        o[c + 5] = ideal_power(thrust_N[i], propeller_diameter_m[i])
+        o[c + 5] = shaft_power(thrust_N[i], propeller_diameter_m[i], figure_of_merit[i])
         o[c + 6] = available[i]
-        c += 7
+        o[c + 7] = load_torque_Nm[i]
+        c += 8
+
+
+@jitable
+def steering_loads(
+    kind: np.ndarray, thrust_N: np.ndarray, azimuth_rad: np.ndarray, x_m: np.ndarray,
+    y_m: np.ndarray, propeller_diameter_m: np.ndarray, steering_lever_m: np.ndarray,
+    gear_ratio: np.ndarray, psi: float, u: float, v: float, r: float, current_north: float,
+    current_east: float, load_torque_Nm: np.ndarray,
+) -> None:
+    """T_L of every hydraulic azimuth (dp.steering_load) from its thrust and the water's
+    velocity relative to it: the current in b less the thruster's velocity (u - r y, v + r x)."""
+    c, s = math.cos(psi), math.sin(psi)
+    uc, vc = c * current_north + s * current_east, -s * current_north + c * current_east
+    for i in range(kind.shape[0]):
+        if kind[i] != HYDRAULIC_AZIMUTH:
+            continue
+        wu = uc - (u - r * y_m[i])
+        wv = vc - (v + r * x_m[i])
+        tau = steering_torque(thrust_N[i], azimuth_rad[i], wu, wv, propeller_diameter_m[i],
+                              steering_lever_m[i], RHO_WATER_KG_PER_M3)
+        load_torque_Nm[i] = motor_load_torque(tau, gear_ratio[i])
+
+
+@jitable
+def fleet_slew_windows(
+    kind: np.ndarray, available: np.ndarray, slewing: np.ndarray, plant: np.ndarray,
+    gear_ratio: np.ndarray, kp_far: np.ndarray, kd_far: np.ndarray,
+    swash_limit_rad: np.ndarray, displacement_m3_per_rad: np.ndarray,
+    intact_swash_limit_rad: np.ndarray, intact_displacement_m3_per_rad: np.ndarray,
+    load_torque_Nm: np.ndarray, substeps: np.ndarray, n_ticks: int, inner_period_s: float,
+    out: np.ndarray,
+) -> None:
+    """slewing.reach.slew_window of every available hydraulic azimuth into ``out`` (n, 2):
+    (lo, hi) azimuth change [rad] reachable within ``n_ticks`` (the next outer period)."""
+    for i in range(kind.shape[0]):
+        if kind[i] != HYDRAULIC_AZIMUTH or available[i] < 0.5:
+            out[i, 0] = 0.0
+            out[i, 1] = 0.0
+            continue
+        x = PlantState(slewing[i, 0], slewing[i, 1], slewing[i, 2], slewing[i, 3])
+        lo, hi = slew_window(x, n_ticks, gear_ratio[i], Gains(kp_far[i], kd_far[i]),
+                             swash_limit_rad[i], load_torque_Nm[i], displacement_m3_per_rad[i],
+                             intact_swash_limit_rad[i], intact_displacement_m3_per_rad[i],
+                             _plant_constants_row(plant[i]), inner_period_s, substeps[i])
+        out[i, 0] = lo
+        out[i, 1] = hi
+
+
+fleet_slew_windows_compiled = numba.njit(cache=True, **KERNEL_OPTIONS)(fleet_slew_windows)
 
 
 def dp_segment(
@@ -106,7 +164,8 @@ def dp_segment(
     setpoint: np.ndarray, tau_cmd: np.ndarray, shortfall: np.ndarray,
     azimuth_cmd_rad: np.ndarray, thrust_cmd_N: np.ndarray,
     kind: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, fixed_angle_rad: np.ndarray,
-    max_thrust_N: np.ndarray, propeller_diameter_m: np.ndarray, decay: np.ndarray,
+    max_thrust_N: np.ndarray, propeller_diameter_m: np.ndarray, figure_of_merit: np.ndarray,
+    steering_lever_m: np.ndarray, load_torque_Nm: np.ndarray, decay: np.ndarray,
     available: np.ndarray, shaft_speed_cmd: np.ndarray, shaft_speed_fraction: np.ndarray,
     slewing: np.ndarray, azimuth_rad: np.ndarray, motor_angle_target_rad: np.ndarray,
     kp: np.ndarray, kd: np.ndarray, swash_limit_rad: np.ndarray,
@@ -119,7 +178,10 @@ def dp_segment(
     (the caller records k_start's row itself, after the faults and before its outer update),
     then check the vessel state. Every tick: note the thrust and azimuths at t_k, advance the
     thrusters to t_{k+1}. At a vessel tick: the thrust at t_k plus the environment at sample
-    k / vessel_ratio act on the vessel, held over the vessel period; RK4 to t_k + T_v.
+    k / vessel_ratio act on the vessel, held over the vessel period; RK4 to t_k + T_v. The
+    slewing load torques are computed at each vessel tick from the thrust, azimuths, vessel state
+    and current at t_k and held over the vessel period (the row of t_k shows the ones that acted
+    up to t_k).
 
     Returns -1, or the tick at which the vessel state was found not finite (nothing advanced
     beyond it).
@@ -140,13 +202,18 @@ def dp_segment(
             if k != k_start:
                 record_row(out, kv, k * inner_period_s, x, setpoint, tau_cmd, shortfall, env,
                            thrust, kind, az, fixed_angle_rad, x_m, y_m, azimuth_cmd_rad,
-                           thrust_cmd_N, slewing, propeller_diameter_m, available)
+                           thrust_cmd_N, slewing, propeller_diameter_m, figure_of_merit,
+                           available, load_torque_Nm)
+            steering_loads(kind, thrust, az, x_m, y_m, propeller_diameter_m, steering_lever_m,
+                           gear_ratio, x[2], x[3], x[4], x[5], env_current[kv, 0],
+                           env_current[kv, 1], load_torque_Nm)
             for j in range(6):
                 if not math.isfinite(x[j]):
                     return k
         advance_fleet(kind, decay, available, shaft_speed_cmd, shaft_speed_fraction, slewing,
                       azimuth_rad, motor_angle_target_rad, kp, kd, swash_limit_rad,
-                      displacement_m3_per_rad, plant, substeps, gear_ratio, inner_period_s)
+                      displacement_m3_per_rad, plant, substeps, gear_ratio, load_torque_Nm,
+                      inner_period_s)
         if vessel_tick:
             f = fleet_force(kind, thrust, az, fixed_angle_rad, x_m, y_m)
             y = rk4_vessel_step(x[0], x[1], x[2], x[3], x[4], x[5], f[0] + env[0],

@@ -19,6 +19,7 @@ import numpy as np
 
 from azimuthsim.errors import ParameterError, finite_number
 from azimuthsim.jit import jitable
+from azimuthsim.slewing.azimuth_optimizer import shortest_rotation
 
 Kind = Literal["azimuth", "tunnel"]
 
@@ -37,13 +38,19 @@ class ThrusterSpec:
     # while that thruster is unavailable (active_sectors)
     sector_protects: tuple[str, ...] = field(default=())
     hydraulic: bool = True  # azimuth: slewing through the hydraulic model (else ideal)
-    slewing_params: str = "fs3510-paper"
+    slewing_params: str = "fs3510-realistic"
     thrust_time_constant_s: float = 5.0  # propeller speed first-order lag
-    propeller_diameter_m: float = 3.5  # for the ideal (momentum-theory) power
+    propeller_diameter_m: float = 3.5  # momentum theory: shaft power, steering load
+    # P_ideal / P_shaft at bollard pull (the shaft power is the actuator-disc power over this)
+    figure_of_merit: float = 0.7
+    # steering axis to disc, along the thrust direction (> 0: disc ahead, pulling); the lever of
+    # the hydrodynamic steering torque (dp.steering_load); 0: no steering torque
+    steering_lever_m: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("x_m", "y_m", "max_thrust_N", "reverse_thrust_fraction", "angle_rad",
-                     "thrust_time_constant_s", "propeller_diameter_m"):
+                     "thrust_time_constant_s", "propeller_diameter_m", "figure_of_merit",
+                     "steering_lever_m"):
             finite_number(getattr(self, name), f"thruster {self.name}: {name}", ParameterError)
         if self.kind not in ("azimuth", "tunnel"):
             raise ParameterError(f"thruster {self.name}: kind must be 'azimuth' or 'tunnel', "
@@ -59,6 +66,14 @@ class ThrusterSpec:
                                  "reversing (reverse_thrust_fraction must be 0)")
         if not self.propeller_diameter_m > 0:
             raise ParameterError(f"thruster {self.name}: propeller_diameter_m must be > 0 m")
+        if not 0.05 <= self.figure_of_merit <= 1.0:
+            raise ParameterError(f"thruster {self.name}: figure_of_merit = "
+                                 f"{self.figure_of_merit!r} is out of range: allowed "
+                                 "0.05 <= x <= 1 (ideal over shaft power)")
+        if not abs(self.steering_lever_m) <= self.propeller_diameter_m:
+            raise ParameterError(f"thruster {self.name}: steering_lever_m = "
+                                 f"{self.steering_lever_m!r} m is out of range: allowed "
+                                 "|x| <= propeller_diameter_m")
         if not self.thrust_time_constant_s > 0:
             raise ParameterError(f"thruster {self.name}: thrust_time_constant_s must be > 0 s")
         if self.sector_protects and len(self.sector_protects) != len(self.forbidden_sectors_rad):
@@ -95,6 +110,40 @@ def active_sectors(spec: ThrusterSpec, available: dict[str, bool]
     return tuple(sec for sec, who in zip(spec.forbidden_sectors_rad, spec.sector_protects,
                                          strict=True)
                  if not who or available.get(who, True))
+
+
+def _crosses_ccw(a0_rad: float, turn_rad: float, sector: tuple[float, float]) -> bool:
+    """Whether turning counter-clockwise (increasing angle) by ``turn_rad`` >= 0 from ``a0_rad``
+    passes through the open sector's interior (starting inside counts)."""
+    lo, hi = sector
+    s = (a0_rad - lo) % (2.0 * math.pi)  # where a0 sits, measured from the sector's start
+    if 0.0 < s < hi - lo:
+        return True
+    # outside (or on the start edge, s = 0): the interior begins after 2 pi - s more
+    return turn_rad > ((2.0 * math.pi - s) if s > 0.0 else 0.0)
+
+
+def sweeps_sector(a0_rad: float, turn_rad: float,
+                  sectors: tuple[tuple[float, float], ...]) -> bool:
+    """Whether the rotation from ``a0_rad`` by ``turn_rad`` (either sign) passes through one of
+    the open ``sectors`` (angles mod 2 pi)."""
+    if turn_rad >= 0.0:
+        return any(_crosses_ccw(a0_rad, turn_rad, sec) for sec in sectors)
+    return any(_crosses_ccw(-a0_rad, -turn_rad, (-hi, -lo)) for lo, hi in sectors)
+
+
+def rotation_avoiding(current_rad: float, target_rad: float,
+                      sectors: tuple[tuple[float, float], ...]) -> float:
+    """The rotation towards ``target_rad``: eq. (10)'s shortest one, unless it sweeps through a
+    forbidden sector and the other way round does not; then the other way round.
+
+    With one sector (or sectors that leave one free arc between the two directions) exactly
+    one way round is free when both directions are allowed; if neither is, the shortest."""
+    turn = shortest_rotation(target_rad - current_rad)
+    if not sectors or turn == 0.0 or not sweeps_sector(current_rad, turn, sectors):
+        return turn
+    other = turn - math.copysign(2.0 * math.pi, turn)
+    return turn if sweeps_sector(current_rad, other, sectors) else other
 
 
 def force_columns(specs: tuple[ThrusterSpec, ...]) -> tuple[np.ndarray, list[int]]:
@@ -140,8 +189,7 @@ def generalized_force(specs: tuple[ThrusterSpec, ...], thrust_N: np.ndarray,
 _THRUSTER_KEYS = {
     "name", "kind", "x_m", "y_m", "max_thrust_N", "reverse_thrust_fraction", "angle_deg",
     "forbidden_sectors_deg", "forbidden_sectors_protect", "hydraulic", "slewing_params",
-    "thrust_time_constant_s",
-    "propeller_diameter_m",
+    "thrust_time_constant_s", "propeller_diameter_m", "figure_of_merit", "steering_lever_m",
 }
 
 

@@ -31,7 +31,7 @@ def dp_metrics(run: DPRun, *, settle_s: float | None = None) -> dict[str, float]
     e = c["position_error_m"][sel]
     h = c["heading_error_rad"][sel]
     outside = (e > FOOTPRINT_RADIUS_M) | (np.abs(h) > FOOTPRINT_HEADING_RAD)
-    power = sum(c[f"{n}_power_W"][sel] for n in run.thruster_names)
+    power = sum(c[f"{n}_shaft_power_W"][sel] for n in run.thruster_names)
     travel = 0.0
     for s in run.scenario.thrusters:
         if s.kind == "azimuth":
@@ -46,7 +46,7 @@ def dp_metrics(run: DPRun, *, settle_s: float | None = None) -> dict[str, float]
         "max_heading_error_deg": float(units.rad_to_deg(np.max(np.abs(h)))),
         "rms_heading_error_deg": float(units.rad_to_deg(np.sqrt(np.mean(h**2)))),
         "time_outside_footprint_s": float(np.count_nonzero(outside) * dt),
-        "thruster_energy_MJ": float(np.sum(power) * dt / 1e6),
+        "shaft_energy_MJ": float(np.sum(power) * dt / 1e6),
         "total_azimuth_travel_deg": float(units.rad_to_deg(travel)),
         "rms_allocation_shortfall_force_kN": float(np.sqrt(np.mean(force_short**2)) / 1e3),
         "max_allocation_shortfall_force_kN": float(np.max(force_short) / 1e3),

@@ -82,7 +82,8 @@ def run_outputs(run: DPRun, out_dir: Path, seed: int) -> list[Path]:
 
 
 def compare_runs(sc: DPScenario, *, duration_s: float | None, seed: int | None,
-                 progress: Callable[[str, float], None] | None = None) -> list[DPRun]:
+                 progress: Callable[[str, float], None] | None = None,
+                 slewing_params: str | None = None) -> list[DPRun]:
     runs = []
     for mode, alloc in COMPARE_CONFIGS:
         label = f"{mode}/{alloc}"
@@ -92,12 +93,12 @@ def compare_runs(sc: DPScenario, *, duration_s: float | None, seed: int | None,
                 progress(lb, t)
 
         runs.append(simulate_dp(sc, thrusters=mode, allocator=alloc, duration_s=duration_s,
-                                seed=seed, progress=tick))
+                                seed=seed, progress=tick, slewing_params=slewing_params))
     return runs
 
 
 COMPARE_METRICS = ("rms_position_error_m", "max_position_error_m", "max_heading_error_deg",
-                   "time_outside_footprint_s", "thruster_energy_MJ", "total_azimuth_travel_deg",
+                   "time_outside_footprint_s", "shaft_energy_MJ", "total_azimuth_travel_deg",
                    "rms_allocation_shortfall_force_kN")
 
 

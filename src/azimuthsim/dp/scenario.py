@@ -33,7 +33,7 @@ from azimuthsim.io import load_named_toml
 from azimuthsim.timing import Clock, seconds_to_ns
 
 SCENARIO_NAMES = ("station-keeping", "setpoint-move", "heading-change", "weather-reversal",
-                  "motors-lost", "thruster-lost")
+                  "motors-lost", "thruster-lost", "current-only", "current-head")
 
 
 @dataclass(frozen=True, slots=True)

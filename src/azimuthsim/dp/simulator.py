@@ -30,22 +30,26 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 
-from azimuthsim.analysis.constraints import slew_constraints
 from azimuthsim.dp import thrusters as thr
 from azimuthsim.dp.allocation import make_allocator
 from azimuthsim.dp.dp_controller import add_measurement_noise, design_gains, dp_update
 from azimuthsim.dp.dp_controller import initial_state as controller_initial_state
 from azimuthsim.dp.environment import build_environment, environment_force, wind_forces_b
-from azimuthsim.dp.kernels import column_names, dp_segment, dp_segment_compiled, record_row
+from azimuthsim.dp.kernels import (
+    column_names,
+    dp_segment,
+    dp_segment_compiled,
+    fleet_slew_windows,
+    fleet_slew_windows_compiled,
+    record_row,
+)
 from azimuthsim.dp.layout import active_sectors, in_sector
 from azimuthsim.dp.scenario import DPScenario
 from azimuthsim.dp.vessel import linear_damping, mass_matrix
 from azimuthsim.errors import DivergenceError, InputError
-from azimuthsim.params import load_params
 from azimuthsim.slewing.azimuth_optimizer import shortest_rotation
 from azimuthsim.timing import Clock
 
@@ -53,15 +57,13 @@ THRUSTER_MODES = ("ideal", "hydraulic")
 ALLOCATORS = ("pinv", "qp", "qp-slew")
 
 
-@lru_cache(maxsize=64)
-def slew_limit_per_period_rad(params_name: str, healthy_motors: int, outer_period_s: float
-                              ) -> float:
-    """The azimuth change per outer period that allocation may ask of a hydraulic thruster:
-    the mean slew rate of a 180 deg turn (azimuthsim constraints) times the outer period."""
-    p = load_params(params_name)
-    c = slew_constraints(p, turns_deg=(180.0,), healthy_motors=healthy_motors,
-                         outer_period_s=outer_period_s)
-    return c.mean_slew_rate_rad_per_s(c.turns[0]) * outer_period_s
+SECTOR_CLEARANCE_RAD = math.radians(2.0)
+"""How far outside a forbidden sector's edge a hydraulic azimuth is steered when the wanted
+direction lies inside the sector: twice the realistic set's largest overshoot (1 deg), so that
+the slewing loop's overshoot and tracking error do not carry the thrust into the sector."""
+
+IDEAL_WINDOW_RAD = math.pi
+"""Half-width of the window of an ideal azimuth (it turns at once)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -95,8 +97,12 @@ def simulate_dp(
     seed: int | None = None,
     progress: Callable[[float], None] | None = None,
     engine: str = "compiled",
+    slewing_params: str | None = None,
 ) -> DPRun:
     """Run a DP scenario (module docstring for the tick order).
+
+    ``slewing_params`` (a set name or TOML path) runs every hydraulic azimuth with that slewing
+    parameter set instead of the layout's (``--slewing-params``).
 
     ``engine``: "compiled" runs the inner loop between outer events as the numba kernel
     dp.kernels.dp_segment_compiled, "python" runs the same function as plain Python (the
@@ -123,7 +129,7 @@ def simulate_dp(
     h_v = nv * h_in
     specs = sc.thrusters
     names = tuple(s.name for s in specs)
-    models = [thr.thruster_model(s, thrusters) for s in specs]
+    models = [thr.thruster_model(s, thrusters, slewing_params) for s in specs]
     fleet = thr.Fleet.build(models, 0.0)  # azimuths start pointing forward
     decay = np.array([math.exp(-h_in / s.thrust_time_constant_s) for s in specs])
     x = np.array([*sc.initial_eta_n, 0.0, 0.0, 0.0])  # (eta_n, nu_b)
@@ -136,6 +142,10 @@ def simulate_dp(
     steer = make_allocator("qp", specs) if allocator == "qp-slew" else None
     pending = sorted(sc.faults, key=lambda f: f.time_s)
     segment = dp_segment_compiled if engine == "compiled" else dp_segment
+    windows_of = fleet_slew_windows_compiled if engine == "compiled" else fleet_slew_windows
+    windows = np.zeros((len(specs), 2))
+    is_azimuth = np.array([s.kind == "azimuth" for s in specs])
+    hydraulic = np.array([m.hydraulic for m in models])
 
     out = np.zeros((n_ticks // nv + 1, len(column_names(names))))
     tau_cmd = np.zeros(3)
@@ -172,7 +182,7 @@ def simulate_dp(
             record_row(out, kv, t, x, setpoint, tau_cmd, shortfall, env_f, fleet.thrust_N(),
                        fleet.kind, fleet.azimuth_rad, fleet.fixed_angle_rad, fleet.x_m,
                        fleet.y_m, az_cmd, thrust_cmd, fleet.slewing, fleet.propeller_diameter_m,
-                       fleet.available)
+                       fleet.figure_of_merit, fleet.available, fleet.load_torque_Nm)
             if not np.all(np.isfinite(x)):
                 raise _diverged(t, x)
         if k == n_ticks:
@@ -191,21 +201,37 @@ def simulate_dp(
             tau_cmd[:] = tau
             avail = fleet.available > 0.5
             az_now = fleet.azimuth_rad.copy()
-            limits = np.array([_limit(m, int(hm), sc.outer_period_s) for m, hm in zip(
-                models, fleet.healthy_motors, strict=True)])
-            res = alloc.allocate(tau_cmd, az_now, avail, limits)
+            # each hydraulic azimuth's reachable window this period (slewing.reach), handed to
+            # the allocation as a centre and a half-width; ideal azimuths turn at once
+            windows_of(fleet.kind, fleet.available, fleet.slewing, fleet.plant,
+                       fleet.gear_ratio, fleet.kp_far_rad_per_rad, fleet.kd_far_rad_s_per_rad,
+                       fleet.swash_limit_rad, fleet.displacement_m3_per_rad,
+                       fleet.intact_swash_limit_rad, fleet.intact_displacement_m3_per_rad,
+                       fleet.load_torque_Nm, fleet.substeps, clock.ratio, h_in, windows)
+            centre = np.where(hydraulic, az_now + 0.5 * (windows[:, 0] + windows[:, 1]), az_now)
+            limits = np.where(hydraulic, 0.5 * (windows[:, 1] - windows[:, 0]),
+                              np.where(is_azimuth, IDEAL_WINDOW_RAD, 0.0))
+            # (pinv and qp take no limits: they get the actual azimuths)
+            res = alloc.allocate(tau_cmd, centre if steer is not None else az_now, avail,
+                                 limits)
             thrust_cmd[:] = res.thrust_N
             az_cmd = np.asarray(res.azimuth_rad, dtype=float)
+            up = {n: bool(v) for n, v in zip(names, avail, strict=True)}
             if steer is not None:
                 # qp-slew plans the thrust with the directions the thrusters can have this
                 # period, and steers each hydraulic azimuth to where the unconstrained qp wants
                 # it, so that the slewing loop turns at its own speed (docs/dp.md)
                 want = steer.allocate(tau_cmd, az_now, avail, limits)
-                up = {n: bool(v) for n, v in zip(names, avail, strict=True)}
                 az_cmd = np.array([steering_target(m, float(w), float(a), float(c), up)
                                    for m, w, a, c in zip(models, want.azimuth_rad, az_cmd,
                                                          az_now, strict=True)])
             shortfall[:] = res.shortfall_b
+            for i, m in enumerate(models):
+                # a hydraulic azimuth inside an active sector (entered while the sector was
+                # lapsed, or by overshoot) keeps no thrust there
+                if m.hydraulic and any(in_sector(float(az_now[i]), sec)
+                                       for sec in active_sectors(m.spec, up)):
+                    thrust_cmd[i] = 0.0
             shaft_cmd = np.array([thr.shaft_speed_command(s, float(tc))
                                   for s, tc in zip(specs, thrust_cmd, strict=True)])
             fleet.outer_step(az_cmd, shaft_cmd)
@@ -216,7 +242,8 @@ def simulate_dp(
             k, ticks[idx + 1], nv, h_in, x, vk, env.wind_speed_m_per_s, env.wind_from_n_rad,
             env.wave_from_n_rad, env.wave_drift_m2, env.current_n_m_per_s, setpoint, tau_cmd,
             shortfall, az_cmd, thrust_cmd, fleet.kind, fleet.x_m, fleet.y_m,
-            fleet.fixed_angle_rad, fleet.max_thrust_N, fleet.propeller_diameter_m, decay,
+            fleet.fixed_angle_rad, fleet.max_thrust_N, fleet.propeller_diameter_m,
+            fleet.figure_of_merit, fleet.steering_lever_m, fleet.load_torque_Nm, decay,
             fleet.available, fleet.shaft_speed_cmd, fleet.shaft_speed_fraction, fleet.slewing,
             fleet.azimuth_rad, fleet.motor_angle_target_rad, fleet.kp_rad_per_rad,
             fleet.kd_rad_s_per_rad, fleet.swash_limit_rad, fleet.displacement_m3_per_rad,
@@ -232,22 +259,13 @@ def _diverged(t_s: float, x: np.ndarray) -> DivergenceError:
                            f"{x[:3].tolist()}, {x[3:].tolist()})")
 
 
-def _limit(m: thr.ThrusterModel, healthy_motors: int, outer_period_s: float) -> float:
-    """The azimuth change per outer period that qp-slew may plan with: pi for ideal azimuths,
-    the constraint-table value for hydraulic ones (slew_limit_per_period_rad)."""
-    if m.spec.kind != "azimuth":
-        return 0.0
-    if not m.hydraulic:
-        return math.pi
-    return slew_limit_per_period_rad(m.spec.slewing_params, healthy_motors, outer_period_s)
-
-
 def steering_target(m: thr.ThrusterModel, wanted_rad: float, planned_rad: float,
                     current_rad: float, available: dict[str, bool] | None = None) -> float:
     """Where a hydraulic azimuth is steered: the unconstrained (qp) direction ``wanted_rad``; if
     that lies in a forbidden sector, the sector's edge nearer to the thruster's current azimuth
     (the edge it reaches first, and a choice that does not flip while the wanted direction
-    wanders about inside the sector). Other thrusters keep the planned direction. The sectors
+    wanders about inside the sector), :data:`SECTOR_CLEARANCE_RAD` outside it. Other thrusters
+    keep the planned direction. The sectors
     are those in force (layout.active_sectors; ``available``: name -> availability, default
     all available).
 
@@ -265,5 +283,7 @@ def steering_target(m: thr.ThrusterModel, wanted_rad: float, planned_rad: float,
             lo_c, hi_c = wanted_rad - d, wanted_rad + (hi - lo - d)
             d_lo = abs(shortest_rotation(current_rad - lo_c))
             d_hi = abs(shortest_rotation(current_rad - hi_c))
-            return lo_c if d_lo <= d_hi else hi_c
+            if d_lo <= d_hi:
+                return lo_c - SECTOR_CLEARANCE_RAD
+            return hi_c + SECTOR_CLEARANCE_RAD
     return wanted_rad

@@ -10,8 +10,14 @@ Propeller: the shaft speed n, normalised by its maximum, follows its command wit
 lag, n' = (n_cmd - n) / T_n, and the thrust is T = T_max n |n| (thrust proportional to n^2 at
 bollard pull, Fossen 2021 sec. 9.1 / eq. 9.7 with K_T constant). The command is the inverse,
 n_cmd = sign(T_cmd) sqrt(|T_cmd| / T_max). Thrust limits are the spec's.
-The ideal propulsive power of a thrust T is P = |T|^1.5 / sqrt(2 rho A) (actuator-disc momentum
-theory), used for the energy metric.
+Shaft power: the ideal (actuator-disc momentum theory) power of a thrust T at bollard pull is
+P_ideal = |T|^1.5 / sqrt(2 rho A); the propeller's shaft power is P_shaft = P_ideal / FM with the
+spec's figure of merit FM (docs/dp.md, "Power"), used for the shaft-power column and the energy
+metric.
+
+Loads: each hydraulic azimuth's slewing carries the hydrodynamic steering torque of
+dp.steering_load (from its thrust and the inflow at the thruster), computed at every vessel
+tick and held, plus the set's own friction (slewing.motors).
 
 The thrusters of a vessel are held together as a :class:`Fleet`: one array per state variable
 and per constant, thruster i in row i, so that the inner loop (:func:`advance_fleet`) is the
@@ -27,14 +33,14 @@ from typing import NamedTuple
 
 import numpy as np
 
-from azimuthsim.dp.layout import ThrusterSpec
+from azimuthsim.dp.layout import ThrusterSpec, active_sectors, rotation_avoiding
 from azimuthsim.jit import jitable
 from azimuthsim.params import load_params
 from azimuthsim.params.schema import SlewingParams
 from azimuthsim.slewing.gear import azimuth_from_motor_angle
 from azimuthsim.slewing.pd_controller import Gains, swash_command
 from azimuthsim.slewing.plant import PlantConstants, PlantState, plant_constants, rk4_advance
-from azimuthsim.slewing.slewing_system import outer_update
+from azimuthsim.slewing.slewing_system import outer_update, swash_limit
 
 RHO_WATER_KG_PER_M3 = 1025.0
 
@@ -51,13 +57,15 @@ class ThrusterModel(NamedTuple):
     constants: PlantConstants | None
 
 
-def thruster_model(spec: ThrusterSpec, thrusters: str) -> ThrusterModel:
+def thruster_model(spec: ThrusterSpec, thrusters: str,
+                   slewing_params: str | None = None) -> ThrusterModel:
     """``thrusters`` is "hydraulic" (azimuths slew through the hydraulic model if their spec
-    says so) or "ideal" (every azimuth turns instantly)."""
+    says so) or "ideal" (every azimuth turns instantly). ``slewing_params`` (a set name or TOML
+    path) replaces the spec's slewing parameter set for every hydraulic azimuth."""
     hydraulic = spec.kind == "azimuth" and spec.hydraulic and thrusters == "hydraulic"
     if not hydraulic:
         return ThrusterModel(spec, False, None, None)
-    p = load_params(spec.slewing_params)
+    p = load_params(spec.slewing_params if slewing_params is None else slewing_params)
     return ThrusterModel(spec, True, p, plant_constants(p))
 
 
@@ -75,11 +83,11 @@ def propeller_speed_step(shaft_speed_fraction: float, target: float, decay: floa
 
 
 @jitable
-def ideal_power(thrust_N: float, propeller_diameter_m: float) -> float:
-    """Actuator-disc power |T|^1.5 / sqrt(2 rho A) (module docstring)."""
+def shaft_power(thrust_N: float, propeller_diameter_m: float, figure_of_merit: float) -> float:
+    """P_shaft = |T|^1.5 / sqrt(2 rho A) / FM (module docstring) [W]."""
     area = math.pi * propeller_diameter_m**2 / 4.0
     power: float = abs(thrust_N) ** 1.5 / math.sqrt(2.0 * RHO_WATER_KG_PER_M3 * area)
-    return power
+    return power / figure_of_merit
 
 
 def shaft_speed_command(spec: ThrusterSpec, thrust_cmd_N: float) -> float:
@@ -101,10 +109,16 @@ class Fleet:
     fixed_angle_rad: np.ndarray  # tunnels' thrust direction
     max_thrust_N: np.ndarray
     propeller_diameter_m: np.ndarray
+    figure_of_merit: np.ndarray
+    steering_lever_m: np.ndarray
     gear_ratio: np.ndarray  # hydraulic azimuths (1 elsewhere)
     swash_limit_rad: np.ndarray
     substeps: np.ndarray  # int64
-    plant: np.ndarray  # (n, 13): PlantConstants of each hydraulic azimuth (zeros elsewhere)
+    plant: np.ndarray  # (n, 16): PlantConstants of each hydraulic azimuth (zeros elsewhere)
+    kp_far_rad_per_rad: np.ndarray  # the far gains of eq. (12): the slew-window prediction
+    kd_far_rad_s_per_rad: np.ndarray
+    intact_displacement_m3_per_rad: np.ndarray  # D_M of all installed motors
+    intact_swash_limit_rad: np.ndarray
     # state
     shaft_speed_fraction: np.ndarray
     azimuth_rad: np.ndarray  # actual azimuth (continuous); tunnels: fixed angle
@@ -112,6 +126,7 @@ class Fleet:
     available: np.ndarray  # float 1.0 / 0.0
     healthy_motors: np.ndarray  # int64
     displacement_m3_per_rad: np.ndarray  # D_M of the healthy motors
+    load_torque_Nm: np.ndarray  # T_L at the motor shaft (steering load), held per vessel tick
     # held commands (outer rate)
     shaft_speed_cmd: np.ndarray
     motor_angle_target_rad: np.ndarray
@@ -122,17 +137,29 @@ class Fleet:
     def build(cls, models: list[ThrusterModel], azimuth_rad: float) -> Fleet:
         """Every azimuth starts at ``azimuth_rad``, at rest, propellers stopped."""
         n = len(models)
-        z = np.zeros(n)
-        f = cls(tuple(models), np.zeros(n, dtype=np.int64), z.copy(), z.copy(), z.copy(),
-                z.copy(), z.copy(), np.ones(n), z.copy(), np.ones(n, dtype=np.int64),
-                np.zeros((n, len(PlantConstants._fields))), z.copy(), z.copy(),
-                np.zeros((n, 4)), np.ones(n), np.zeros(n, dtype=np.int64), z.copy(), z.copy(),
-                z.copy(), z.copy(), z.copy())
+
+        def z() -> np.ndarray:
+            return np.zeros(n)
+
+        f = cls(
+            models=tuple(models), kind=np.zeros(n, dtype=np.int64), x_m=z(), y_m=z(),
+            fixed_angle_rad=z(), max_thrust_N=z(), propeller_diameter_m=z(),
+            figure_of_merit=np.ones(n), steering_lever_m=z(), gear_ratio=np.ones(n),
+            swash_limit_rad=z(), substeps=np.ones(n, dtype=np.int64),
+            plant=np.zeros((n, len(PlantConstants._fields))), kp_far_rad_per_rad=z(),
+            kd_far_rad_s_per_rad=z(), intact_displacement_m3_per_rad=z(),
+            intact_swash_limit_rad=z(), shaft_speed_fraction=z(), azimuth_rad=z(),
+            slewing=np.zeros((n, 4)), available=np.ones(n),
+            healthy_motors=np.zeros(n, dtype=np.int64), displacement_m3_per_rad=z(),
+            load_torque_Nm=z(), shaft_speed_cmd=z(), motor_angle_target_rad=z(),
+            kp_rad_per_rad=z(), kd_rad_s_per_rad=z())
         for i, m in enumerate(models):
             s = m.spec
             f.x_m[i], f.y_m[i], f.max_thrust_N[i] = s.x_m, s.y_m, s.max_thrust_N
             f.fixed_angle_rad[i] = s.angle_rad
             f.propeller_diameter_m[i] = s.propeller_diameter_m
+            f.figure_of_merit[i] = s.figure_of_merit
+            f.steering_lever_m[i] = s.steering_lever_m
             if s.kind == "tunnel":
                 f.kind[i] = TUNNEL
                 f.azimuth_rad[i] = s.angle_rad
@@ -144,7 +171,7 @@ class Fleet:
                 assert p is not None and c is not None
                 f.kind[i] = HYDRAULIC_AZIMUTH
                 f.gear_ratio[i] = p.motor.gear_ratio
-                f.swash_limit_rad[i] = p.pump.swash_limit_rad
+                f.swash_limit_rad[i] = swash_limit(p, p.motor.motors_installed)
                 f.substeps[i] = p.numerics.substeps
                 f.plant[i] = c
                 f.slewing[i] = PlantState(0.0, 0.0, 0.0, p.motor.gear_ratio * azimuth_rad)
@@ -152,6 +179,10 @@ class Fleet:
                 f.healthy_motors[i] = p.motor.motors_installed
                 f.displacement_m3_per_rad[i] = p.total_displacement_m3_per_rad(
                     p.motor.motors_installed)
+                f.intact_displacement_m3_per_rad[i] = f.displacement_m3_per_rad[i]
+                f.intact_swash_limit_rad[i] = f.swash_limit_rad[i]
+                f.kp_far_rad_per_rad[i] = p.controller.kp_far_rad_per_rad
+                f.kd_far_rad_s_per_rad[i] = p.controller.kd_far_rad_s_per_rad
         return f
 
     def thrust_N(self) -> np.ndarray:
@@ -169,12 +200,20 @@ class Fleet:
         if p is not None:
             self.displacement_m3_per_rad[i] = p.total_displacement_m3_per_rad(
                 int(self.healthy_motors[i]))
+            self.swash_limit_rad[i] = swash_limit(p, int(self.healthy_motors[i]))
 
     def outer_step(self, azimuth_setpoint_rad: np.ndarray, shaft_speed_cmd: np.ndarray) -> None:
         """At an outer tick: hold the propeller commands; ideal azimuths jump to their setpoint;
         hydraulic ones run the slewing outer loop (optimizer eq. 10, target eq. 14, gains
-        eq. 12) and hold its command. Unavailable thrusters keep what they had."""
+        eq. 12) and hold its command. Unavailable thrusters keep what they had.
+
+        Eq. (10)'s shortest way round yields to the forbidden sectors in force
+        (:func:`azimuthsim.dp.layout.rotation_avoiding`): a turn whose shortest path crosses an
+        active sector goes the other way round, so the thruster never sweeps its wake through
+        the sector. The outer loop then gets the chosen rotation as an unwrapped setpoint with
+        the optimizer off (eq. 13 alone gives back exactly that rotation)."""
         self.shaft_speed_cmd[:] = shaft_speed_cmd
+        up = {m.spec.name: bool(self.available[i]) for i, m in enumerate(self.models)}
         for i, m in enumerate(self.models):
             if self.kind[i] == TUNNEL or not self.available[i]:
                 continue
@@ -182,8 +221,10 @@ class Fleet:
                 self.azimuth_rad[i] = azimuth_setpoint_rad[i]
                 continue
             assert m.slewing_params is not None
-            cmd = outer_update(float(azimuth_setpoint_rad[i]), float(self.slewing[i, 3]), True,
-                               m.slewing_params)
+            now = float(self.azimuth_rad[i])
+            turn = rotation_avoiding(now, float(azimuth_setpoint_rad[i]),
+                                     active_sectors(m.spec, up))
+            cmd = outer_update(now + turn, float(self.slewing[i, 3]), False, m.slewing_params)
             self.motor_angle_target_rad[i] = cmd.motor_angle_target_rad
             self.kp_rad_per_rad[i] = cmd.gains.kp_rad_per_rad
             self.kd_rad_s_per_rad[i] = cmd.gains.kd_rad_s_per_rad
@@ -192,7 +233,7 @@ class Fleet:
 @jitable
 def _plant_constants_row(row: np.ndarray) -> PlantConstants:
     return PlantConstants(row[0], row[1], row[2], row[3], row[4], row[5], row[6], row[7],
-                          row[8], row[9], row[10], row[11], row[12])
+                          row[8], row[9], row[10], row[11], row[12], row[13], row[14], row[15])
 
 
 @jitable
@@ -201,12 +242,13 @@ def advance_fleet(
     shaft_speed_fraction: np.ndarray, slewing: np.ndarray, azimuth_rad: np.ndarray,
     motor_angle_target_rad: np.ndarray, kp: np.ndarray, kd: np.ndarray,
     swash_limit_rad: np.ndarray, displacement_m3_per_rad: np.ndarray, plant: np.ndarray,
-    substeps: np.ndarray, gear_ratio: np.ndarray, period_s: float,
+    substeps: np.ndarray, gear_ratio: np.ndarray, load_torque_Nm: np.ndarray, period_s: float,
 ) -> None:
     """Advance every thruster by one inner period, in place: propeller-speed lag (exact for the
     held command; unavailable thrusters spin down) and, for a hydraulic azimuth, the slewing
     PD (eq. 11 on the held outer command; zero swash command when unavailable) and the plant
-    (RK4 substeps), the azimuth following through the gear (eq. 15)."""
+    (the set's integrator, the held load torque T_L), the azimuth following through the gear
+    (eq. 15)."""
     for i in range(kind.shape[0]):
         up = available[i] > 0.5
         target = shaft_speed_cmd[i] if up else 0.0
@@ -218,7 +260,7 @@ def advance_fleet(
             alpha_d = swash_command(motor_angle_target_rad[i], slewing[i, 3], slewing[i, 2],
                                     Gains(kp[i], kd[i]), swash_limit_rad[i])
         x = rk4_advance(PlantState(slewing[i, 0], slewing[i, 1], slewing[i, 2], slewing[i, 3]),
-                        alpha_d, 0.0, displacement_m3_per_rad[i],
+                        alpha_d, load_torque_Nm[i], displacement_m3_per_rad[i],
                         _plant_constants_row(plant[i]), period_s, substeps[i])
         slewing[i, 0] = x.swash_rad
         slewing[i, 1] = x.pressure_Pa

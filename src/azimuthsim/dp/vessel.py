@@ -2,25 +2,40 @@
 
 Frames (Fossen 2021, ch. 2): n = North-East-Down, b = body (x forward, y starboard, z down, origin
 at the CO, midships on the centreline). States: ``eta_n = (north_m, east_m, heading_rad)`` and
-``nu_b = (u, v, r)`` in m/s, m/s, rad/s.
+``nu_b = (u, v, r)`` in m/s, m/s, rad/s. The current is given in n by the velocity it flows
+with, ``(V_north, V_east)``; in b it is ``nu_c = (u_c, v_c, 0) = (R(psi)^T v_c^n, 0)``.
 
 Equations of motion (Fossen 2021, ch. 6 for the 3-DOF matrices and ch. 10, "equations of motion
 including ocean currents", for the relative velocity):
 
     eta_dot = R(psi) nu                               (Fossen 2021, ch. 2, 3-DOF kinematics)
-    M nu_r_dot + C_RB(nu_r) nu_r + C_A(nu_r) nu_r + D(nu_r) nu_r = tau_b
-    nu_r = nu - nu_c,   nu_c = (R(psi)^T v_c^n, 0)
+    M nu_r_dot + C_RB(nu_r) nu_r + C_A(nu_r) nu_r + D_L nu + d_c(nu_r) = tau_b
+    nu_r = nu - nu_c = (u_r, v_r, r)
 
-with M = M_RB + M_A, D(nu_r) nu_r = D_L nu_r + d_n(nu_r). The current v_c^n is held constant in n
-over a step (it varies slowly), so nu_c turns with the heading: nu_c_dot = (r v_c, -r u_c, 0), and
-nu_dot = nu_r_dot + nu_c_dot. Writing the rigid-body part in nu_r is exact for an irrotational
-current that is constant in n when C_RB is the linear-velocity-independent parametrisation used
-below (Fossen 2021, Property 10.1); with no current nu_r = nu and the equation reads
-M nu_dot + C(nu) nu + D(nu) nu = tau.
+with M = M_RB + M_A. The current load is the quadratic term d_c(nu_r) on the relative velocity
+(OCIMF-type, hull size through L_pp and T; docs/dp-model.md, "Current loads"):
+
+    X_c = -1/2 rho L_pp T C_Xc |u_r| u_r                (OCIMF 1994 form, head-on coefficient)
+    Y_c = -1/2 rho T C_D int |v_r + x r| (v_r + x r) dx          (cross-flow drag, Fossen 2021,
+    N_c = -1/2 rho T C_D int x |v_r + x r| (v_r + x r) dx         ch. 6; x in [-L_pp/2, L_pp/2])
+
+(d_c(nu_r) = -(X_c, Y_c, N_c) on the left-hand side). At r = 0 the sway term is
+1/2 rho L_pp T C_D |v_r| v_r, the OCIMF beam form with C_Yc = C_D (Hoerner at B/2T).
+The linear damping D_L (Bis-scaled, identified from low-speed DP data) acts on the vessel's own
+velocity nu, not on nu_r: it is kept as the low-frequency damping of the vessel's motion and
+creates no steady force from a steady current (an assumption of this model, see
+docs/dp-model.md: a free, unforced vessel therefore drifts slower than the water).
+
+The current v_c^n is held constant in n over a step (it varies slowly), so nu_c turns with the
+heading: nu_c_dot = (r v_c, -r u_c, 0), and nu_dot = nu_r_dot + nu_c_dot. Writing the rigid-body
+part in nu_r is exact for an irrotational current that is constant in n when C_RB is the
+linear-velocity-independent parametrisation used below (Fossen 2021, Property 10.1); with no
+current nu_r = nu and the equation reads M nu_dot + C(nu) nu + D_L nu + d_c(nu) = tau.
+The quadratic terms only dissipate relative-flow energy: nu_r . d_c(nu_r) >= 0.
 
 ``tau_b_N`` is the total external generalized force in b (thrusters plus
-:func:`azimuthsim.dp.environment.environment_forces_b`); the current acts through nu_r only
-(its load is the damping of the relative flow).
+:func:`azimuthsim.dp.environment.environment_forces_b`: wind and wave drift); the current acts
+through nu_r in d_c only (and in C_A(nu_r) nu_r, the Munk moment of an oblique flow).
 
 The parameters live in TOML files (``data/hysy286.toml``), loaded by :func:`load_vessel`; the
 model, every value and its source are described in docs/dp-model.md.
@@ -86,7 +101,7 @@ class InertiaParams(Validated):
 
 @dataclass(frozen=True, kw_only=True, slots=True)
 class DampingParams(Validated):
-    """Linear damping matrix D_L and the quadratic (nonlinear) damping d_n(nu_r)."""
+    """Linear damping matrix D_L (on nu) and the quadratic current load d_c(nu_r)."""
 
     SECTION = "damping"
 
@@ -95,8 +110,9 @@ class DampingParams(Validated):
     d23_N_s: float = spec("N*s", "D_L[1,2]: sway force per yaw rate", -1e13, 1e13)
     d32_N_s: float = spec("N*s", "D_L[2,1]: yaw moment per sway speed", -1e13, 1e13)
     d33_N_m_s: float = spec("N*m*s", "D_L[2,2]: yaw moment per yaw rate", 0.0, 1e15)
-    surge_quadratic_kg_per_m: float = spec(
-        "N/(m/s)^2", "X_|u|u: quadratic surge damping (friction line)", 0.0, 1e8, low_open=False
+    current_surge_coefficient: float = spec(
+        "-", "C_Xc: OCIMF-type head-on current coefficient, X = -1/2 rho L_pp T C_Xc |u_r| u_r",
+        0.0, 1.0, low_open=False,
     )
     cross_flow_drag_coefficient: float = spec(
         "-", "2-D cross-flow drag coefficient C_D of the strip integral (sway, yaw)", 0.0, 5.0,
@@ -166,7 +182,7 @@ class VesselConstants(NamedTuple):
     d23_N_s: float
     d32_N_s: float
     d33_N_m_s: float
-    surge_quadratic_kg_per_m: float
+    current_surge_factor_kg_per_m: float  # 1/2 rho L_pp T C_Xc
     cross_flow_factor_kg_per_m2: float  # 1/2 rho T C_D
     length_pp_m: float
     length_overall_m: float
@@ -237,11 +253,14 @@ class VesselParams:
         i, dm, h, w, wd = self.inertia, self.damping, self.hull, self.wind, self.wave_drift
         # Cross-flow drag factor 1/2 rho T C_D (Fossen 2021, ch. 6, cross-flow drag principle).
         k_cf = 0.5 * h.water_density_kg_per_m3 * h.draught_m * dm.cross_flow_drag_coefficient
+        # Longitudinal current factor 1/2 rho L_pp T C_Xc (OCIMF 1994 reference area L_pp T).
+        k_xc = (0.5 * h.water_density_kg_per_m3 * h.length_pp_m * h.draught_m
+                * dm.current_surge_coefficient)
         k = VesselConstants._make((
             *(float(v) for v in minv.ravel()),
             i.mass_kg, i.cg_x_m, i.ma11_kg, i.ma22_kg, i.ma23_kg_m,
             dm.d11_N_s_per_m, dm.d22_N_s_per_m, dm.d23_N_s, dm.d32_N_s, dm.d33_N_m_s,
-            dm.surge_quadratic_kg_per_m, k_cf, h.length_pp_m, h.length_overall_m, h.beam_m,
+            k_xc, k_cf, h.length_pp_m, h.length_overall_m, h.beam_m,
             h.water_density_kg_per_m3, h.gravity_m_per_s2,
             w.air_density_kg_per_m3, w.frontal_area_m2, w.lateral_area_m2,
             w.lateral_centroid_x_m, w.transverse_drag_coefficient,
@@ -311,7 +330,7 @@ def mass_matrix(p: VesselParams) -> Floats:
 
 
 def linear_damping(p: VesselParams) -> Floats:
-    """D_L (3x3): the linear damping matrix (D_L + D_L^T positive definite)."""
+    """D_L (3x3): the linear damping matrix (D_L + D_L^T positive definite), on nu (not nu_r)."""
     return _linear_damping(p.damping)
 
 
@@ -357,15 +376,17 @@ def _cross_flow(v: float, r: float, length_m: float) -> tuple[float, float]:
 
 
 def nonlinear_damping(nu_r_b: ArrayLike, p: VesselParams) -> Floats:
-    """d_n(nu_r) (N, N, N*m): the quadratic damping term on the left-hand side.
+    """d_c(nu_r) (N, N, N*m): the quadratic current-load term on the left-hand side.
 
-    Surge X_|u|u |u_r| u_r; sway and yaw by cross-flow drag 1/2 rho T C_D (I_Y, I_N). Its power
-    nu_r . d_n(nu_r) >= 0 (it only dissipates).
+    Surge 1/2 rho L_pp T C_Xc |u_r| u_r (OCIMF-type); sway and yaw by cross-flow drag
+    1/2 rho T C_D (I_Y, I_N) (Fossen 2021, ch. 6). The load the flow exerts on the hull is
+    -d_c(nu_r); its power nu_r . d_c(nu_r) >= 0 (it only dissipates). Same terms as
+    :func:`vessel_rhs`.
     """
     u, v, r = (float(x) for x in np.asarray(nu_r_b, dtype=float))
     k = p.constants
     iy, i_n = _cross_flow(v, r, k.length_pp_m)
-    return np.array([k.surge_quadratic_kg_per_m * abs(u) * u,
+    return np.array([k.current_surge_factor_kg_per_m * abs(u) * u,
                      k.cross_flow_factor_kg_per_m2 * iy, k.cross_flow_factor_kg_per_m2 * i_n])
 
 
@@ -402,13 +423,20 @@ def vessel_rhs(
     f1 = -m * r * vr - m * xg * r * r - a * r
     f2 = m * r * ur + a11 * ur * r
     f3 = m * xg * r * ur + a * ur - a11 * ur * vr
-    # D_L nu_r + d_n(nu_r): linear + quadratic surge + cross-flow drag (Fossen 2021, ch. 6).
+    # D_L nu: linear low-frequency damping on the vessel's own velocity (Bis-scaled, Fossen
+    # 2021, App. D; on nu, not nu_r, so a steady current gives it no force: module docstring).
+    f1 += k.d11_N_s_per_m * u
+    f2 += k.d22_N_s_per_m * v + k.d23_N_s * r
+    f3 += k.d32_N_s * v + k.d33_N_m_s * r
+    # d_c(nu_r): quadratic current load on the relative velocity. Surge: OCIMF (1994) form
+    # 1/2 rho L_pp T C_Xc |u_r| u_r; sway/yaw: cross-flow drag strip integral 1/2 rho T C_D
+    # (I_Y, I_N) over L_pp (Fossen 2021, ch. 6).
     iy, i_n = _cross_flow(vr, r, k.length_pp_m)
-    f1 += k.d11_N_s_per_m * ur + k.surge_quadratic_kg_per_m * abs(ur) * ur
-    f2 += k.d22_N_s_per_m * vr + k.d23_N_s * r + k.cross_flow_factor_kg_per_m2 * iy
-    f3 += k.d32_N_s * vr + k.d33_N_m_s * r + k.cross_flow_factor_kg_per_m2 * i_n
+    f1 += k.current_surge_factor_kg_per_m * abs(ur) * ur
+    f2 += k.cross_flow_factor_kg_per_m2 * iy
+    f3 += k.cross_flow_factor_kg_per_m2 * i_n
     g1, g2, g3 = tx - f1, ty - f2, tn - f3
-    # nu_dot = M^-1 (tau - C nu_r - D nu_r) + nu_c_dot, nu_c_dot = (r v_c, -r u_c, 0).
+    # nu_dot = M^-1 (tau - C nu_r - D_L nu - d_c) + nu_c_dot, nu_c_dot = (r v_c, -r u_c, 0).
     du = k.minv00 * g1 + k.minv01 * g2 + k.minv02 * g3 + r * vc
     dv = k.minv10 * g1 + k.minv11 * g2 + k.minv12 * g3 - r * uc
     dr = k.minv20 * g1 + k.minv21 * g2 + k.minv22 * g3

@@ -44,7 +44,7 @@ def _build(kind: str, params: str, out: Path) -> None:
 
 @fmu_app.command("build")
 @user_errors
-def build(params: ParamsOpt = "fs3510-paper", out: OutOpt = Path("out/fmu")) -> None:
+def build(params: ParamsOpt = "fs3510-realistic", out: OutOpt = Path("out/fmu")) -> None:
     """Build AzimuthThruster.fmu: one hydraulic azimuth thruster, internal step 0.01 s.
 
     Inputs: azimuth setpoint (rad), load torque (N*m), healthy motors, and the outer loop's
@@ -57,7 +57,7 @@ def build(params: ParamsOpt = "fs3510-paper", out: OutOpt = Path("out/fmu")) -> 
 
 @fmu_app.command("build-controller")
 @user_errors
-def build_controller(params: ParamsOpt = "fs3510-paper", out: OutOpt = Path("out/fmu")) -> None:
+def build_controller(params: ParamsOpt = "fs3510-realistic", out: OutOpt = Path("out/fmu")) -> None:
     """Build AzimuthController.fmu: the outer loop (eqs. 10, 13, 14, 12), period 1 s.
 
     Inputs: azimuth setpoint and the thruster's motor angle; outputs: motor-angle target phi*,

@@ -38,7 +38,12 @@ from azimuthsim.params.schema import SlewingParams
 from azimuthsim.slewing.gear import azimuth_from_motor_angle, motor_angle_from_azimuth
 from azimuthsim.slewing.pd_controller import Gains
 from azimuthsim.slewing.plant import PlantState, flows, is_finite, plant_constants, rk4_advance
-from azimuthsim.slewing.slewing_system import OuterCommand, inner_update, outer_update
+from azimuthsim.slewing.slewing_system import (
+    OuterCommand,
+    inner_update,
+    outer_update,
+    swash_limit,
+)
 from azimuthsim.timing import NS_PER_S, Clock, seconds_to_ns
 
 # A host's communication point may differ from k * T by float rounding (t is a double); 1 us is
@@ -220,6 +225,7 @@ class ThrusterCore:
         disp = p.total_displacement_m3_per_rad(u.healthy_motors)
         bound = speed_bound(p, u.healthy_motors)
         h = clock.inner_period_s
+        alpha_max = swash_limit(p, u.healthy_motors)
         x, command = self.state, self.command
         for i in range(n):
             k = self.tick + i
@@ -230,7 +236,7 @@ class ThrusterCore:
             elif command is None or clock.outer_due(k):
                 command = outer_update(u.azimuth_setpoint_rad, x.motor_angle_rad, cfg.optimize,
                                        p)
-            alpha_d = inner_update(command, x.motor_angle_rad, x.motor_speed_rad_per_s, p)
+            alpha_d = inner_update(command, x.motor_angle_rad, x.motor_speed_rad_per_s, alpha_max)
             x = rk4_advance(x, alpha_d, u.load_torque_Nm, disp, self.constants, h,
                             p.numerics.substeps)
             if not is_finite(x) or abs(x.motor_speed_rad_per_s) > bound:

@@ -54,6 +54,8 @@ def schema_parameters(sections: dict[str, tuple[str, ...] | None]) -> tuple[FmuV
         for f in fields(cls):  # type: ignore[arg-type]
             if wanted is not None and f.name not in wanted:
                 continue
+            if "choices" in f.metadata:  # a text choice (numerics.integrator): fixed at build
+                continue
             rng: Range = f.metadata["range"]
             kind: Kind = "integer" if f.type in ("int", int) else "real"
             out.append(FmuVariable(

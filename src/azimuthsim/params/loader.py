@@ -21,7 +21,7 @@ from azimuthsim.params.schema import (
     sections_to_dict,
 )
 
-REFERENCE_SETS = ("fs3510-paper", "fs3510-physical")
+REFERENCE_SETS = ("fs3510-paper", "fs3510-physical", "fs3510-realistic")
 DEFAULT_SET = "fs3510-paper"
 
 
@@ -36,7 +36,8 @@ def params_from_dict(data: dict[str, Any], *, source: str = "<dict>") -> Slewing
 
 
 def load_params(name_or_path: str | Path = DEFAULT_SET) -> SlewingParams:
-    """Load a reference set by name (``fs3510-paper``, ``fs3510-physical``) or a TOML file."""
+    """Load a reference set by name (``fs3510-paper``, ``fs3510-physical``,
+    ``fs3510-realistic``) or a TOML file."""
     data, source, _text = load_named_toml(str(name_or_path), REFERENCE_SETS, "azimuthsim.params",
                                           "data", "parameter set", ParameterError)
     return params_from_dict(data, source=source)

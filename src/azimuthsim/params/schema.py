@@ -36,6 +36,11 @@ def spec(
     )
 
 
+def choice(doc: str, choices: tuple[str, ...]) -> Any:
+    """Field metadata of a text field that takes one of ``choices``."""
+    return field(metadata={"unit": "-", "doc": doc, "choices": choices})
+
+
 def describe_range(rng: tuple[float, float, bool, bool]) -> str:
     low, high, low_open, high_open = rng
     left = f"{low:g} {'<' if low_open else '<='} x"
@@ -67,6 +72,12 @@ class Validated:
             where = f"{self.SECTION}.{f.name}" if self.SECTION else f.name
             rng = f.metadata.get("range")
             allowed = f"; allowed {describe_range(rng)}" if rng is not None else ""
+            if f.type in ("str", str):
+                choices = f.metadata["choices"]
+                if not isinstance(value, str) or value not in choices:
+                    raise ParameterError(f"{where} = {value!r} is not allowed: one of "
+                                         f"{', '.join(repr(c) for c in choices)}")
+                continue
             if f.type in ("int", int):
                 if isinstance(value, bool) or not isinstance(value, int):
                     raise ParameterError(
@@ -103,6 +114,10 @@ class MotorParams(Validated):
     )
     coulomb_friction_coefficient: float = spec(
         "-", "C_f of eq. (6): Coulomb friction torque = C_f*|p|*D_M", 0.0, 0.5, low_open=False
+    )
+    constant_friction_Nm: float = spec(
+        "N*m", "T_c: constant bearing/seal friction torque at the motor shaft, added to eq. (6)'s "
+        "C_f*|p|*D_M term (0 in the paper)", 0.0, 1e6, low_open=False
     )
     friction_smoothing_speed_rad_per_s: float = spec(
         "rad/s", "speed over which sign(omega) of eq. (6) is smoothed by tanh", 0.0, 1e3
@@ -145,6 +160,11 @@ class CircuitParams(Validated):
     pressure_limit_Pa: float = spec(
         "Pa", "pressure cut-off / relief setting, both directions", 0.0, 1e9
     )
+    pressure_override_Pa: float = spec(
+        "Pa", "override band of the pressure limiting: 0 = ideal clamp at the limit (the paper); "
+        "> 0 = the cut-off de-strokes the pump linearly over [p_max, p_max + band] and the "
+        "relief valves open at p_max + band, passing Q_max per band", 0.0, 1e8, low_open=False
+    )
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)
@@ -168,6 +188,11 @@ class ControllerParams(Validated):
     schedule_threshold_rad: float = spec(
         "rad", "azimuth error at which eq. (12) switches gains (paper: pi/2)", 0.0, math.pi,
     )
+    motor_speed_limit_rad_per_s: float = spec(
+        "rad/s", "motor speed the swash command is limited to: "
+        "|alpha_d| <= D_M*omega_max/(n_p*k_p) for the healthy motors' D_M (0 = no limit beyond the swash range, the paper)", 0.0, 1e4,
+        low_open=False,
+    )
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)
@@ -176,7 +201,11 @@ class NumericsParams(Validated):
 
     SECTION = "numerics"
 
-    substeps: int = spec("-", "RK4 substeps per inner tick", 1, 10_000, low_open=False)
+    substeps: int = spec("-", "integrator substeps per inner tick", 1, 10_000, low_open=False)
+    integrator: str = choice(
+        "fixed-step method of the plant: 'rk4' (classical Runge-Kutta, explicit) or 'ros2' "
+        "(2-stage L-stable Rosenbrock, linearly implicit in pressure and motor speed; "
+        "docs/numerics.md)", ("rk4", "ros2"))
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)

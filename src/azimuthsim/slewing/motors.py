@@ -2,7 +2,9 @@
 
     J d2theta_M/dt2 = p D_M - B_M dtheta_M/dt - sign(dtheta_M/dt) |p| C_f D_M - T_L     (6)
 
-(elastic load G = 0 as in the paper, p_s = 0). D_M is the displacement of the healthy motors
+(elastic load G = 0 as in the paper, p_s = 0), plus a constant bearing/seal friction T_c with
+the same sign (a Coulomb term independent of pressure, Stribeck-free; docs/parameters.md; zero
+in the paper's sets). D_M is the displacement of the healthy motors
 together, so torque and flow scale with the healthy count. sign() is smoothed by tanh over
 ``smoothing_speed`` so that the right-hand side is Lipschitz (docs/numerics.md).
 """
@@ -23,9 +25,11 @@ def theoretical_torque(pressure_Pa: float, displacement_m3_per_rad: float) -> fl
 def friction_torque(
     pressure_Pa: float, speed_rad_per_s: float, displacement_m3_per_rad: float,
     viscous_Nm_s_per_rad: float, coulomb_coefficient: float, smoothing_speed_rad_per_s: float,
+    constant_friction_Nm: float,
 ) -> float:
-    """Viscous plus pressure-proportional Coulomb friction of eq. (6)."""
-    coulomb = coulomb_coefficient * abs(pressure_Pa) * displacement_m3_per_rad
+    """Viscous plus Coulomb friction of eq. (6): pressure-proportional C_f |p| D_M plus T_c."""
+    coulomb = constant_friction_Nm + coulomb_coefficient * abs(pressure_Pa) * (
+        displacement_m3_per_rad)
     # the reciprocal is loop-invariant in a batch kernel (hoisted: one division less per call)
     return viscous_Nm_s_per_rad * speed_rad_per_s + coulomb * tanh(
         speed_rad_per_s * (1.0 / smoothing_speed_rad_per_s)

@@ -6,7 +6,9 @@
 e is the motor-angle error: the motor rotation delta_phi = k delta_beta of eq. (14) asked for at
 the last outer tick, less what the motor has turned since. Between outer ticks the target is held,
 so de/dt = -omega_M: the derivative acts on the measured motor speed (no derivative kick when the
-outer loop updates the target). The output is saturated at the swash limit.
+outer loop updates the target). The output is saturated at the swash limit, or lower where the
+controller limits the motor speed (:func:`speed_limited_swash`): a real slewing controller's
+rate limit, with which the drive runs at its speed ceiling on large turns (docs/parameters.md).
 """
 
 from __future__ import annotations
@@ -41,6 +43,20 @@ def scheduled_gains(delta_beta_rad: float, c: ControllerParams) -> Gains:
     """Eq. (12): the near set for |delta beta| <= threshold (pi/2 in the paper), else far."""
     near, far = gain_sets(c)
     return gain_schedule(delta_beta_rad, c.schedule_threshold_rad, near, far)
+
+
+@jitable
+def speed_limited_swash(
+    swash_limit_rad: float, pump_gain_m3_per_s_per_rad: float, displacement_m3_per_rad: float,
+    motor_speed_limit_rad_per_s: float,
+) -> float:
+    """Saturation of eq. (11): the swash range alpha_max, or the swash angle whose delivery
+    n_p k_p alpha (eq. 17) feeds the healthy motors D_M at omega_max, if that is smaller
+    (motor_speed_limit 0: no such limit, the paper's controller)."""
+    if motor_speed_limit_rad_per_s > 0.0:
+        return min(swash_limit_rad, displacement_m3_per_rad * motor_speed_limit_rad_per_s
+                   / pump_gain_m3_per_s_per_rad)
+    return swash_limit_rad
 
 
 @jitable

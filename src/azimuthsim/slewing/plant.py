@@ -18,7 +18,13 @@ from azimuthsim.jit import jitable, jitable_inline
 from azimuthsim.params.schema import SlewingParams
 from azimuthsim.slewing.motors import angular_acceleration, friction_torque, theoretical_torque
 from azimuthsim.slewing.pressure import holding_flow, pressure_rate
-from azimuthsim.slewing.pump import commanded_flow, cut_off_flow, delivered_flow
+from azimuthsim.slewing.pump import (
+    commanded_flow,
+    cut_off_delivery,
+    cut_off_flow,
+    delivered_flow,
+    relief_flow,
+)
 from azimuthsim.slewing.swash_plate import swash_rate
 
 
@@ -38,6 +44,15 @@ class PlantConstants(NamedTuple):
     viscous_Nm_s_per_rad: float
     coulomb_coefficient: float
     smoothing_speed_rad_per_s: float
+    constant_friction_Nm: float
+    pressure_override_Pa: float
+    integrator: float  # INTEGRATOR_CODES of numerics.integrator (a float: the record is flat)
+
+
+INTEGRATOR_CODES = {"rk4": 0.0, "ros2": 1.0}
+"""numerics.integrator -> the code carried in :class:`PlantConstants`."""
+
+ROS2 = 1.0
 
 
 def plant_constants(p: SlewingParams) -> PlantConstants:
@@ -56,6 +71,9 @@ def plant_constants(p: SlewingParams) -> PlantConstants:
         viscous_Nm_s_per_rad=p.motor.viscous_damping_Nm_s_per_rad,
         coulomb_coefficient=p.motor.coulomb_friction_coefficient,
         smoothing_speed_rad_per_s=p.motor.friction_smoothing_speed_rad_per_s,
+        constant_friction_Nm=p.motor.constant_friction_Nm,
+        pressure_override_Pa=p.circuit.pressure_override_Pa,
+        integrator=INTEGRATOR_CODES[p.numerics.integrator],
     )
 
 
@@ -82,13 +100,25 @@ def flows(
     swash_rad: float, pressure_Pa: float, speed_rad_per_s: float, displacement_m3_per_rad: float,
     c: PlantConstants,
 ) -> Flows:
-    """Pump command (eqs. 2, 17), the pressure limit and the holding flow (eq. 3)."""
+    """Pump command (eqs. 2, 17), the pressure limit and the holding flow (eq. 3).
+
+    With ``pressure_override_Pa`` = 0 the limiter is the paper's ideal clamp (pump.cut_off_flow);
+    with a band > 0 the cut-off de-strokes the pump over the band and the relief valves open
+    above it (pump.cut_off_delivery, pump.relief_flow): the chamber receives the delivery less
+    what the relief valves pass to the other side.
+    """
     q_cmd = commanded_flow(
         swash_rad, c.pump_speed_rad_per_s, c.pump_gain_m3_per_rad2, c.flow_limit_m3_per_s
     )
     q_hold = holding_flow(
         pressure_Pa, speed_rad_per_s, displacement_m3_per_rad, c.leakage_m3_per_s_per_Pa
     )
+    if c.pressure_override_Pa > 0.0:
+        q_pump = cut_off_delivery(q_cmd, pressure_Pa, c.pressure_limit_Pa,
+                                  c.pressure_override_Pa)
+        q_relief = relief_flow(pressure_Pa, c.pressure_limit_Pa, c.pressure_override_Pa,
+                               c.flow_limit_m3_per_s)
+        return Flows(q_pump, q_pump - q_relief, q_hold)
     q_in = cut_off_flow(q_cmd, q_hold, pressure_Pa, c.pressure_limit_Pa)
     return Flows(delivered_flow(q_cmd, q_in, pressure_Pa), q_in, q_hold)
 
@@ -107,7 +137,7 @@ def derivatives(
     drive = theoretical_torque(pressure_Pa, displacement_m3_per_rad)
     friction = friction_torque(
         pressure_Pa, speed_rad_per_s, displacement_m3_per_rad, c.viscous_Nm_s_per_rad,
-        c.coulomb_coefficient, c.smoothing_speed_rad_per_s,
+        c.coulomb_coefficient, c.smoothing_speed_rad_per_s, c.constant_friction_Nm,
     )
     d_speed = angular_acceleration(drive, friction, load_torque_Nm, c.inertia_kg_m2)
     return d_swash, d_pressure, d_speed, speed_rad_per_s
@@ -115,7 +145,10 @@ def derivatives(
 
 @jitable_inline
 def clamp_pressure(pressure_Pa: float, c: PlantConstants) -> float:
-    """Project the pressure onto |p| <= p_max (the ideal limiter of pump.cut_off_flow)."""
+    """Project the pressure onto |p| <= p_max (the ideal limiter of pump.cut_off_flow); with a
+    finite override band (no ideal limiter) the pressure passes unchanged."""
+    if c.pressure_override_Pa > 0.0:
+        return pressure_Pa
     return min(max(pressure_Pa, -c.pressure_limit_Pa), c.pressure_limit_Pa)
 
 
@@ -139,20 +172,84 @@ def rk4_substep(
     return a, clamp_pressure(p, c), w, th
 
 
+ROS2_GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
+"""gamma of ROS2 (Verwer, Spee, Blom & Hundsdorfer 1999, "A second-order Rosenbrock method
+applied to photochemical dispersion problems", SIAM J. Sci. Comput. 20(4):1456-1480): L-stable,
+and second order for any matrix in place of the Jacobian (a W-method)."""
+
+JACOBIAN_STEP_PA = 1.0
+"""Pressure increment of the finite-difference Jacobian column d f / d p [Pa] (p ~ 1e7 Pa:
+rounding ~1e-9 relative, truncation nil: the pressure enters the right-hand side piecewise
+linearly)."""
+
+JACOBIAN_STEP_RAD_PER_S = 1e-6
+"""Motor-speed increment of the column d f / d omega [rad/s] (far below the friction smoothing
+speed, so the tanh is resolved)."""
+
+
+@jitable_inline
+def ros2_substep(
+    a: float, p: float, w: float, th: float, u: float, T: float, D: float, c: PlantConstants,
+    h: float,
+) -> tuple[float, float, float, float]:
+    """One ROS2 step (:data:`ROS2_GAMMA`) of length ``h``, inputs held (u = alpha_d, T = T_L,
+    D = D_M):
+
+        W k1 = f(y_n),   W k2 = f(y_n + h k1) - 2 k1,   y_{n+1} = y_n + 3/2 h k1 + 1/2 h k2
+
+    with W = I - gamma h J. J is the (p, omega) block of the Jacobian of :func:`derivatives`, by
+    forward differences of that same function (no second copy of the equations), plus
+    d theta/d omega = 1; the swash plate (a non-stiff lag) is treated explicitly. The stiff
+    modes of a physical inertia (the oil-spring mode, the relief/cut-off gradient, the friction
+    smoothing) are thereby damped, not amplified, at any h (docs/numerics.md, section 7).
+    """
+    f0 = derivatives(a, p, w, u, T, D, c)
+    fp = derivatives(a, p + JACOBIAN_STEP_PA, w, u, T, D, c)
+    fw = derivatives(a, p, w + JACOBIAN_STEP_RAD_PER_S, u, T, D, c)
+    g = ROS2_GAMMA * h
+    # W = [[1 - g j_pp, -g j_pw], [-g j_wp, 1 - g j_ww]] on (p, omega)
+    w11 = 1.0 - g * (fp[1] - f0[1]) * (1.0 / JACOBIAN_STEP_PA)
+    w12 = -g * (fw[1] - f0[1]) * (1.0 / JACOBIAN_STEP_RAD_PER_S)
+    w21 = -g * (fp[2] - f0[2]) * (1.0 / JACOBIAN_STEP_PA)
+    w22 = 1.0 - g * (fw[2] - f0[2]) * (1.0 / JACOBIAN_STEP_RAD_PER_S)
+    inv_det = 1.0 / (w11 * w22 - w12 * w21)
+    # stage 1
+    k1a = f0[0]
+    k1p = (w22 * f0[1] - w12 * f0[2]) * inv_det
+    k1w = (w11 * f0[2] - w21 * f0[1]) * inv_det
+    k1t = f0[3] + g * k1w
+    # stage 2
+    f1 = derivatives(a + h * k1a, p + h * k1p, w + h * k1w, u, T, D, c)
+    r1, r2 = f1[1] - 2.0 * k1p, f1[2] - 2.0 * k1w
+    k2a = f1[0] - 2.0 * k1a
+    k2p = (w22 * r1 - w12 * r2) * inv_det
+    k2w = (w11 * r2 - w21 * r1) * inv_det
+    k2t = (w + h * k1w) - 2.0 * k1t + g * k2w
+    return (a + h * (1.5 * k1a + 0.5 * k2a), p + h * (1.5 * k1p + 0.5 * k2p),
+            w + h * (1.5 * k1w + 0.5 * k2w), th + h * (1.5 * k1t + 0.5 * k2t))
+
+
 @jitable
 def rk4_advance(
     x: PlantState, swash_command_rad: float, load_torque_Nm: float,
     displacement_m3_per_rad: float, c: PlantConstants, period_s: float, substeps: int,
 ) -> PlantState:
-    """Advance the plant over one inner period with ``substeps`` classical RK4 steps.
+    """Advance the plant over one inner period with ``substeps`` steps of the set's integrator.
 
-    The inputs are held over the period. After every substep the pressure is projected onto the
-    limiter's range (:func:`rk4_substep`). The projection is exact for the pressure; the substep
-    in which the limit is reached integrates a right-hand side that jumps inside it, so that
-    substep is only first-order accurate (docs/numerics.md, section 6).
+    The inputs are held over the period. ``c.integrator`` picks classical RK4
+    (:func:`rk4_substep`: after every substep the pressure is projected onto the ideal
+    limiter's range; the projection is exact for the pressure; the substep in which the limit
+    is reached integrates a right-hand side that jumps inside it, so that substep is only
+    first-order accurate, docs/numerics.md, section 6) or ROS2 (:func:`ros2_substep`, for the
+    stiff physical sets with a finite pressure override).
     """
     a, p, w, th = x
     h = period_s / substeps
+    if c.integrator == ROS2:
+        for _ in range(substeps):
+            a, p, w, th = ros2_substep(a, p, w, th, swash_command_rad, load_torque_Nm,
+                                       displacement_m3_per_rad, c, h)
+        return PlantState(a, p, w, th)
     for _ in range(substeps):
         a, p, w, th = rk4_substep(a, p, w, th, swash_command_rad, load_torque_Nm,
                                   displacement_m3_per_rad, c, h)

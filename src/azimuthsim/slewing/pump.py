@@ -53,3 +53,40 @@ def delivered_flow(
             return chamber_flow_m3_per_s
         return 0.0
     return flow_command_m3_per_s
+
+
+@jitable
+def cut_off_delivery(
+    flow_command_m3_per_s: float, pressure_Pa: float, pressure_limit_Pa: float,
+    override_Pa: float,
+) -> float:
+    """Pump delivery under a pressure cut-off with a finite override band (``override_Pa`` > 0).
+
+    While the pump pushes into the pressure it builds (command and pressure of one sign), the
+    A4VG's pressure cut-off swivels it back: the delivery falls linearly from the command at
+    |p| = p_max to zero at |p| = p_max + band (a proportional pressure controller with the
+    band as its droop). Against the pressure (the motors over-run the pump) the command passes.
+    """
+    if flow_command_m3_per_s * pressure_Pa > 0.0:
+        excess = (abs(pressure_Pa) - pressure_limit_Pa) / override_Pa
+        if excess >= 1.0:
+            return 0.0
+        if excess > 0.0:
+            return flow_command_m3_per_s * (1.0 - excess)
+    return flow_command_m3_per_s
+
+
+@jitable
+def relief_flow(
+    pressure_Pa: float, pressure_limit_Pa: float, override_Pa: float, flow_limit_m3_per_s: float,
+) -> float:
+    """Flow the cross-port relief valves pass from the high- to the low-pressure side [m^3/s].
+
+    The valves crack at p_max + band and pass the pump's rated flow Q_max one band higher
+    (a linear pressure override, the valve's flow gradient Q_max / band); the sign is that of p.
+    """
+    excess = abs(pressure_Pa) - pressure_limit_Pa - override_Pa
+    if excess <= 0.0:
+        return 0.0
+    q = flow_limit_m3_per_s * excess / override_Pa
+    return q if pressure_Pa > 0.0 else -q

@@ -24,7 +24,13 @@ from azimuthsim.jit import jitable
 from azimuthsim.params.schema import SlewingParams
 from azimuthsim.slewing.azimuth_optimizer import rotation_to_target
 from azimuthsim.slewing.gear import azimuth_from_motor_angle, motor_angle_from_azimuth
-from azimuthsim.slewing.pd_controller import Gains, gain_schedule, gain_sets, swash_command
+from azimuthsim.slewing.pd_controller import (
+    Gains,
+    gain_schedule,
+    gain_sets,
+    speed_limited_swash,
+    swash_command,
+)
 
 
 class OuterCommand(NamedTuple):
@@ -56,12 +62,20 @@ def outer_update(
                          p.controller.schedule_threshold_rad, near, far)
 
 
+def swash_limit(p: SlewingParams, healthy_motors: int) -> float:
+    """The saturation of eq. (11) for ``healthy_motors`` (pd_controller.speed_limited_swash)."""
+    return speed_limited_swash(p.pump.swash_limit_rad, p.pump_gain_m3_per_s_per_rad,
+                               p.total_displacement_m3_per_rad(healthy_motors),
+                               p.controller.motor_speed_limit_rad_per_s)
+
+
 def inner_update(
     command: OuterCommand, motor_angle_rad: float, motor_speed_rad_per_s: float,
-    p: SlewingParams,
+    swash_limit_rad: float,
 ) -> float:
-    """Inner loop (Fig. 4): the PD of eq. (11) gives the swash command alpha_d [rad]."""
+    """Inner loop (Fig. 4): the PD of eq. (11) gives the swash command alpha_d [rad],
+    saturated at ``swash_limit_rad`` (:func:`swash_limit`)."""
     return swash_command(
         command.motor_angle_target_rad, motor_angle_rad, motor_speed_rad_per_s, command.gains,
-        p.pump.swash_limit_rad,
+        swash_limit_rad,
     )

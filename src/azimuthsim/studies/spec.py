@@ -67,7 +67,8 @@ def _scale(v: Any) -> str | None:
 
 
 STEP_PARAMS: tuple[Param, ...] = (
-    Param("params", str, "slewing parameter set: fs3510-paper, fs3510-physical or FILE.toml",
+    Param("params", str, "slewing parameter set: fs3510-paper, fs3510-physical, "
+          "fs3510-realistic or FILE.toml",
           "fs3510-paper"),
     Param("turn_angle_deg", float, "commanded turn from the initial azimuth, deg", 90.0),
     Param("initial_deg", float, "initial azimuth, deg", 0.0),
@@ -123,7 +124,7 @@ STEP_METRICS = (
 )
 DP_METRICS = (  # azimuthsim.dp.metrics.dp_metrics without its duration_s / metrics_from_s
     "rms_position_error_m", "max_position_error_m", "max_heading_error_deg",
-    "rms_heading_error_deg", "time_outside_footprint_s", "thruster_energy_MJ",
+    "rms_heading_error_deg", "time_outside_footprint_s", "shaft_energy_MJ",
     "total_azimuth_travel_deg", "rms_allocation_shortfall_force_kN",
     "max_allocation_shortfall_force_kN", "max_allocation_shortfall_moment_kNm",
 )
