@@ -17,7 +17,8 @@ def test_benchmark_script_runs_quick(tmp_path: Path) -> None:
                          timeout=600)
     assert res.returncode == 0, res.stderr
     data = json.loads(out.read_text())
-    assert {r["params"] for r in data["slewing"]} == {"fs3510-paper", "fs3510-physical"}
+    assert {r["params"] for r in data["slewing"]} == {"fs3510-paper", "fs3510-physical",
+                                                      "fs3510-realistic"}
     for r in data["slewing"]:
         assert r["python_ticks_per_s"] > 0 and r["solve_ivp_ticks_per_s"] > 0
         assert r["compiled_ticks_per_s"] > 0 and r["compiled_over_solve_ivp"] > 0

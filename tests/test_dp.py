@@ -72,22 +72,30 @@ def test_fault_scenarios_end_with_the_vessel_held(name: str) -> None:
 
 
 def test_motors_lost_takes_effect() -> None:
-    """After losing 4 of 6 motors the thruster's slewing torque p * D_M is capped at a third of
-    the intact 21 MPa * 1.2e-5 m^3/rad = 252 N*m, and without the fault it uses more."""
+    """After losing 4 of 6 motors, the pressure that holds the thruster still against its
+    steering load is three times higher: p D_M = T_L at rest (eq. 6 with omega = 0, where the
+    smoothed Coulomb friction vanishes) with D_M of the 2 healthy motors. Without the fault
+    the same relation gives p * (2 motors' D_M) / T_L = 1/3, so the test fails if the fault
+    does nothing."""
     sc = load_scenario("motors-lost")
     from dataclasses import replace
 
-    a = simulate_dp(sc, thrusters="hydraulic", allocator="pinv", duration_s=500.0)
-    b = simulate_dp(replace(sc, faults=()), thrusters="hydraulic", allocator="pinv",
-                    duration_s=500.0)
     f = sc.faults[0]
-    d_per_motor = 2.0e-6  # fs3510-paper, m^3/rad
-    after = a.columns["time_s"] > f.time_s + 1.0
-    p_a = np.abs(a.columns[f"{f.thruster}_pressure_Pa"][after])
-    p_b = np.abs(b.columns[f"{f.thruster}_pressure_Pa"][after])
-    torque_a = p_a * (6 - f.motors) * d_per_motor
-    assert np.max(torque_a) <= 21e6 * 2 * d_per_motor * (1 + 1e-9)
-    assert np.max(p_b * 6 * d_per_motor) > np.max(torque_a)
+    d_two = (6 - f.motors) * 2.0e-6  # fs3510-realistic, m^3/rad per motor
+    ratios = []
+    for faults in (sc.faults, ()):
+        c = simulate_dp(replace(sc, faults=faults), thrusters="hydraulic", allocator="pinv",
+                        duration_s=500.0).columns
+        t = c["time_s"]
+        rate = np.gradient(c[f"{f.thruster}_azimuth_rad"], t)
+        load = c[f"{f.thruster}_load_torque_Nm"]
+        still = (t > f.time_s + 5.0) & (np.abs(rate) < math.radians(0.01)) & (
+            np.abs(load) > 5.0)
+        assert np.count_nonzero(still) > 50
+        ratios.append(float(np.median(c[f"{f.thruster}_pressure_Pa"][still] * d_two
+                                      / load[still])))
+    assert ratios[0] == pytest.approx(1.0, abs=0.05)
+    assert ratios[1] == pytest.approx(1.0 / 3.0, abs=0.02)
 
 
 def test_determinism_same_seed_identical_parquet(tmp_path: Path) -> None:

@@ -6,6 +6,11 @@ theta_d' <= 10 deg/s. Here the constraint is measured on the model: step turns o
 slew rate, the time to get within ``tolerance`` of the target and stay there, and the time to
 cover 90 % of the turn. The largest azimuth change the thruster achieves within one outer period
 from rest and the flow-limited ceiling of the slew rate (Q_max / D_M / k) complete the table.
+
+The limit the DP loop's allocation uses is not this table's mean rate but the slew window of
+slewing.reach, predicted from the thruster's state every outer period and conservative (never
+larger loaded or degraded than intact and unloaded); :attr:`SlewConstraints.window_rad` is that
+same function's value from rest.
 """
 
 from __future__ import annotations
@@ -19,6 +24,8 @@ import numpy as np
 from azimuthsim.analysis.metrics import settling_time_s, signed_peak
 from azimuthsim.cosim.scheduler import StepScenario, healthy_count, simulate_step
 from azimuthsim.params.schema import SlewingParams
+from azimuthsim.slewing.reach import slew_window_from_rest
+from azimuthsim.slewing.slewing_system import swash_limit
 
 DEFAULT_TURNS_DEG = tuple(float(a) for a in range(10, 181, 10))
 
@@ -41,6 +48,7 @@ class SlewConstraints:
     flow_limited_slew_rate_rad_per_s: float
     max_simulated_slew_rate_rad_per_s: float
     max_change_per_outer_period_rad: float
+    window_rad: tuple[float, float]  # slewing.reach from rest: (back, ahead) per outer period
     turns: list[TurnRow]
 
     def mean_slew_rate_rad_per_s(self, row: TurnRow) -> float:
@@ -82,7 +90,9 @@ def slew_constraints(
         ))
         if progress is not None:
             progress(turn_deg)
-    ceiling = p.pump.flow_limit_m3_per_s / p.total_displacement_m3_per_rad(max(n, 1)) / (
+    # the delivery ceiling: the flow limiter, or the controller's swash (speed) limit
+    q_max = min(p.pump.flow_limit_m3_per_s, p.pump_gain_m3_per_s_per_rad * swash_limit(p, n))
+    ceiling = q_max / p.total_displacement_m3_per_rad(max(n, 1)) / (
         p.motor.gear_ratio) if n > 0 else 0.0
     return SlewConstraints(
         params_name=p.name, healthy_motors=n, load_torque_Nm=load_torque_Nm,
@@ -91,5 +101,8 @@ def slew_constraints(
         max_simulated_slew_rate_rad_per_s=max((r.peak_slew_rate_rad_per_s for r in rows),
                                               default=0.0),
         max_change_per_outer_period_rad=max_change,
+        window_rad=slew_window_from_rest(p, healthy_motors=n, load_torque_Nm=load_torque_Nm,
+                                         outer_period_s=outer_period_s,
+                                         inner_period_s=inner_period_s),
         turns=rows,
     )

@@ -45,3 +45,41 @@ def summary(run: SlewingRun) -> dict[str, float]:
         "min_motor_torque_Nm": float(np.min(run.motor_torque_Nm)),
         "settling_time_s": settling_time_s(run),
     }
+
+
+def reversal_times_s(time_s: np.ndarray, x: np.ndarray, threshold: float) -> np.ndarray:
+    """Times at which ``x`` reverses direction by more than ``threshold``: a turning point
+    counts once the signal has come back from its extreme by more than ``threshold`` (a
+    hysteresis of that size, so noise and small wiggles below it do not count)."""
+    times: list[float] = []
+    if x.size == 0:
+        return np.array(times)
+    hi = lo = float(x[0])
+    direction = 0  # +1 rising, -1 falling, 0 not yet known
+    for t, v in zip(time_s.tolist(), x.tolist(), strict=True):
+        if direction >= 0:
+            hi = max(hi, v)
+            if hi - v > threshold:  # fell back from a maximum
+                if direction > 0:
+                    times.append(t)
+                direction, lo = -1, v
+                continue
+        if direction <= 0:
+            lo = min(lo, v)
+            if v - lo > threshold:  # rose back from a minimum
+                if direction < 0:
+                    times.append(t)
+                direction, hi = 1, v
+    return np.array(times)
+
+
+def max_reversals_in_window(time_s: np.ndarray, x: np.ndarray, *, threshold: float,
+                            window_s: float, after_s: float = 0.0) -> int:
+    """The largest number of reversals of ``x`` by more than ``threshold``
+    (:func:`reversal_times_s`) within any window of ``window_s``, from ``after_s`` on: the
+    ringing count of the realistic set's requirement (pressure, 1 MPa, 1 s)."""
+    sel = time_s >= after_s
+    r = reversal_times_s(time_s[sel], x[sel], threshold)
+    if r.size == 0:
+        return 0
+    return int(max(np.count_nonzero((r >= a) & (r < a + window_s)) for a in r))

@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from azimuthsim import units
+from azimuthsim.dp.layout import active_sectors, in_sector
 from azimuthsim.dp.simulator import DPRun
 
 FOOTPRINT_RADIUS_M = 2.0
@@ -18,8 +19,8 @@ def dp_metrics(run: DPRun, *, settle_s: float | None = None) -> dict[str, float]
     leave out the start-up transient (the vessel starts at rest with idle thrusters).
 
     Position error: horizontal distance from the operator's setpoint; heading error: wrapped
-    difference to the setpoint heading. Energy: the thrusters' ideal (momentum-theory) propulsive
-    energy. Azimuth travel: total angle turned by all azimuth thrusters.
+    difference to the setpoint heading. Energy: the thrusters' shaft energy (actuator-disc power
+    over each thruster's figure of merit, dp.thrusters.shaft_power). Azimuth travel: total angle turned by all azimuth thrusters.
     """
     c = run.columns
     t = c["time_s"]
@@ -52,3 +53,24 @@ def dp_metrics(run: DPRun, *, settle_s: float | None = None) -> dict[str, float]
         "max_allocation_shortfall_force_kN": float(np.max(force_short) / 1e3),
         "max_allocation_shortfall_moment_kNm": float(np.max(moment_short) / 1e3),
     }
+
+
+def thrust_inside_sectors(run: DPRun) -> dict[str, float]:
+    """Per azimuth with forbidden sectors: the largest thrust it delivered [N] at a recorded
+    tick while its azimuth lay inside a sector in force (0.0 if never). A sector is in force
+    while the thruster it protects is available (layout.active_sectors)."""
+    c = run.columns
+    specs = run.scenario.thrusters
+    out: dict[str, float] = {}
+    for s in specs:
+        if s.kind != "azimuth" or not s.forbidden_sectors_rad:
+            continue
+        az, thrust = c[f"{s.name}_azimuth_rad"], c[f"{s.name}_thrust_N"]
+        up = {o.name: c[f"{o.name}_available"] > 0.5 for o in specs}
+        worst = 0.0
+        for k in range(az.size):
+            now = {name: bool(v[k]) for name, v in up.items()}
+            if any(in_sector(float(az[k]), sec) for sec in active_sectors(s, now)):
+                worst = max(worst, abs(float(thrust[k])))
+        out[s.name] = worst
+    return out

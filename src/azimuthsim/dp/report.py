@@ -35,6 +35,8 @@ def edge_columns(run: DPRun) -> dict[str, np.ndarray]:
             out[name[: -len("_rad")] + "_deg"] = units.rad_to_deg(v)
         elif name.endswith("_Pa"):
             out[name[: -len("_Pa")] + "_MPa"] = units.pa_to_mpa(v)
+        elif name.endswith("_load_torque_Nm"):  # at the motor shaft: tens of N*m
+            out[name] = v
         elif name.endswith("_Nm"):
             out[name[: -len("_Nm")] + "_kNm"] = v / 1e3
         elif name.endswith("_N"):

@@ -217,14 +217,14 @@ def simulate_dp(
             thrust_cmd[:] = res.thrust_N
             az_cmd = np.asarray(res.azimuth_rad, dtype=float)
             up = {n: bool(v) for n, v in zip(names, avail, strict=True)}
-            if steer is not None:
-                # qp-slew plans the thrust with the directions the thrusters can have this
-                # period, and steers each hydraulic azimuth to where the unconstrained qp wants
-                # it, so that the slewing loop turns at its own speed (docs/dp.md)
-                want = steer.allocate(tau_cmd, az_now, avail, limits)
-                az_cmd = np.array([steering_target(m, float(w), float(a), float(c), up)
-                                   for m, w, a, c in zip(models, want.azimuth_rad, az_cmd,
-                                                         az_now, strict=True)])
+            # qp-slew plans the thrust with the directions the thrusters can have this period,
+            # and steers each hydraulic azimuth to where the unconstrained qp wants it, so that
+            # the slewing loop turns at its own speed (docs/dp.md); with every allocator a
+            # hydraulic azimuth is steered clear of the sectors in force (steering_target)
+            want = az_cmd if steer is None else steer.allocate(tau_cmd, az_now, avail,
+                                                               limits).azimuth_rad
+            az_cmd = np.array([steering_target(m, float(w), float(a), float(c), up)
+                               for m, w, a, c in zip(models, want, az_cmd, az_now, strict=True)])
             shortfall[:] = res.shortfall_b
             for i, m in enumerate(models):
                 # a hydraulic azimuth inside an active sector (entered while the sector was

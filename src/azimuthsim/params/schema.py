@@ -190,7 +190,8 @@ class ControllerParams(Validated):
     )
     motor_speed_limit_rad_per_s: float = spec(
         "rad/s", "motor speed the swash command is limited to: "
-        "|alpha_d| <= D_M*omega_max/(n_p*k_p) for the healthy motors' D_M (0 = no limit beyond the swash range, the paper)", 0.0, 1e4,
+        "|alpha_d| <= D_M*omega_max/(n_p*k_p) for the healthy motors' D_M (0 = no limit "
+        "beyond the swash range, the paper)", 0.0, 1e4,
         low_open=False,
     )
 

@@ -113,11 +113,14 @@ def constraints_outputs(c: SlewConstraints, out: Path) -> str:
         f"  max slew rate (simulated): "
         f"{float(units.rad_to_deg(c.max_simulated_slew_rate_rad_per_s)):.2f} deg/s = "
         f"{float(units.rad_per_s_to_rpm(c.max_simulated_slew_rate_rad_per_s)):.2f} rpm",
-        f"  flow-limited ceiling:      "
+        f"  delivery-limited ceiling:  "
         f"{float(units.rad_to_deg(c.flow_limited_slew_rate_rad_per_s)):.2f} deg/s = "
         f"{float(units.rad_per_s_to_rpm(c.flow_limited_slew_rate_rad_per_s)):.2f} rpm",
         f"  largest change in one {c.outer_period_s:g} s outer period from rest: "
         f"{float(units.rad_to_deg(c.max_change_per_outer_period_rad)):.3f} deg",
+        f"  allocation slew window per outer period from rest (slewing.reach, as the DP loop "
+        f"uses it): {float(units.rad_to_deg(c.window_rad[0])):.3f} .. "
+        f"+{float(units.rad_to_deg(c.window_rad[1])):.3f} deg",
         "  paper eq. (20): 10 deg/s",
         "",
     ]

@@ -214,8 +214,15 @@ def _resolve_dp(r: Resolver, q: dict[str, Any]) -> tuple[Any, Any]:
                             f"{q['scenario']} (give one of {', '.join(names)}, or \"\")")
         t_fault = start if q["fault_time_s"] is None else q["fault_time_s"]
         faults = (*faults, Fault(t_fault, lost, "thruster-lost", 0))
+    thrusters = sc.thrusters
+    if q["slewing_params"]:
+        from azimuthsim.params import load_params
+
+        load_params(q["slewing_params"])  # refused at resolve time, not on a worker
+        thrusters = tuple(replace(s, slewing_params=q["slewing_params"])
+                          if s.kind == "azimuth" else s for s in thrusters)
     sc = replace(sc, environment=env, duration_s=duration, metrics_start_s=start, seed=seed,
-                 faults=faults)
+                 faults=faults, thrusters=thrusters)
     sc.clock.ticks_for(duration)  # periods that do not divide the duration: rejected here
     inputs = {"scenario": sc, "thrusters": q["thrusters"], "allocator": q["allocator"]}
     return inputs, DPPayload(sc, q["thrusters"], q["allocator"])
@@ -277,9 +284,14 @@ def parameter_points(spec: StudySpec) -> list[dict[str, Any]]:
 
 def _step_metrics(pl: StepPayload) -> dict[str, float]:
     from azimuthsim.analysis.metrics import settling_time_s, signed_peak
-    from azimuthsim.cosim.scheduler import simulate_step
+    from azimuthsim.cosim.scheduler import healthy_count, simulate_step
+    from azimuthsim.slewing.reach import slew_window_from_rest
 
     run = simulate_step(pl.params, pl.scenario, engine="compiled")
+    back, ahead = slew_window_from_rest(
+        pl.params, healthy_motors=healthy_count(pl.params, pl.scenario.healthy_motors),
+        load_torque_Nm=pl.scenario.load_torque_Nm, outer_period_s=pl.scenario.outer_period_s,
+        inner_period_s=pl.scenario.inner_period_s)
     az = run.azimuth_rad
     goal = float(run.steering_target_rad[-1])
     travel = goal - float(az[0])
@@ -303,6 +315,9 @@ def _step_metrics(pl: StepPayload) -> dict[str, float]:
         "max_pressure_Pa": float(np.max(np.abs(run.pressure_Pa))),
         "peak_pump_flow_m3_per_s": abs(signed_peak(run.pump_flow_m3_per_s)),
         "final_azimuth_error_rad": float(abs(az[-1] - goal)),
+        # the allocation's slew window from rest (slewing.reach), as the DP loop uses it
+        "slew_window_ahead_rad": ahead,
+        "slew_window_back_rad": -back,
     }
 
 

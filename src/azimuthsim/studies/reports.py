@@ -78,6 +78,8 @@ def envelope_report(spec: StudySpec, cases: list[Case], records: dict[str, CaseR
                 _num(m.get("peak_slew_rate_rad_per_s")))),
             "mean_slew_rate_deg_per_s": float(units.rad_per_s_to_deg_per_s(
                 _num(m.get("mean_slew_rate_rad_per_s")))),
+            "slew_window_ahead_deg": float(units.rad_to_deg(_num(m.get("slew_window_ahead_rad")))),
+            "slew_window_back_deg": float(units.rad_to_deg(_num(m.get("slew_window_back_rad")))),
             "outer_period_s": c.parameters["outer_period_s"],
         })
     files = []
@@ -120,9 +122,11 @@ def envelope_report(spec: StudySpec, cases: list[Case], records: dict[str, CaseR
     fig.suptitle(f"{spec.name}: slewing envelope")
     files.append(_write_png(out / "envelope.png", fig))
 
-    # slew limits for allocation: the mean rate of the largest turn per (panel, line)
+    # slew limits for allocation: the window slewing.reach predicts from rest (what the DP
+    # loop's qp-slew uses, conservative), beside the mean rate of the largest turn
     header = ["load (N·m)", "motors", "largest turn (°)", "time to complete (s)",
-              "mean slew rate (°/s)", "peak slew rate (°/s)", "limit per outer period (°)"]
+              "mean slew rate (°/s)", "peak slew rate (°/s)",
+              "allocation limit per outer period, ahead / back (°)"]
     table = []
     for pv in panels:
         for ln in lines:
@@ -132,8 +136,9 @@ def envelope_report(spec: StudySpec, cases: list[Case], records: dict[str, CaseR
             r = max(sel, key=lambda r: r["turn_angle_deg"])
             mean = r["mean_slew_rate_deg_per_s"]
             table.append([pv if pv is not None else "", ln, r["turn_angle_deg"],
-                          r["time_to_complete_s"], mean, r["peak_slew_rate_deg_per_s"],
-                          mean * r["outer_period_s"] if math.isfinite(mean) else "stalls"])
+                          r["time_to_complete_s"], mean if math.isfinite(mean) else "stalls",
+                          r["peak_slew_rate_deg_per_s"],
+                          f"{r['slew_window_ahead_deg']:.3f} / {r['slew_window_back_deg']:.3f}"])
     files.append(aio.write_text(out / "slew-limits.md", aio.markdown_table(header, table)))
     return files
 

@@ -102,6 +102,8 @@ DP_PARAMS: tuple[Param, ...] = (
     Param("thruster_lost", str, "thruster lost at fault_time_s (\"\": none)", ""),
     Param("fault_time_s", float, "time the thruster is lost, s (default: metrics_start_s)",
           None, _non_negative),
+    Param("slewing_params", str, "slewing parameter set of every hydraulic azimuth "
+          "(\"\": the layout's, fs3510-realistic for HYSY 286)", ""),
 )
 
 SYNTHETIC_PARAMS: tuple[Param, ...] = (
@@ -120,7 +122,7 @@ STEP_METRICS = (
     "time_to_complete_s", "time_to_90_percent_s", "settling_time_s", "peak_slew_rate_rad_per_s",
     "mean_slew_rate_rad_per_s", "change_in_first_outer_period_rad",
     "peak_motor_speed_rad_per_s", "max_pressure_Pa", "peak_pump_flow_m3_per_s",
-    "final_azimuth_error_rad",
+    "final_azimuth_error_rad", "slew_window_ahead_rad", "slew_window_back_rad",
 )
 DP_METRICS = (  # azimuthsim.dp.metrics.dp_metrics without its duration_s / metrics_from_s
     "rms_position_error_m", "max_position_error_m", "max_heading_error_deg",
