@@ -289,7 +289,7 @@ settings_pressure = st.floats(-3e7, 3e7, allow_nan=False)
 
 @given(settings_pressure, settings_speed)
 def test_friction_is_odd_in_speed_and_even_in_pressure(p: float, w: float) -> None:
-    args = (1.2e-5, 0.01, 0.3, 5.0)
+    args = (1.2e-5, 0.01, 0.3, 5.0, 0.0)
     f = motors.friction_torque(p, w, *args)
     assert motors.friction_torque(p, -w, *args) == pytest.approx(-f, rel=1e-15, abs=1e-300)
     assert motors.friction_torque(-p, w, *args) == f
@@ -302,9 +302,16 @@ def test_friction_approaches_eq_6_away_from_zero_speed() -> None:
     # far above the smoothing speed tanh -> sign: B omega + C_f |p| D sign(omega)
     p, D, B, Cf, ws = 1e7, 1.2e-5, 0.01, 0.3, 5.0
     w = 40 * ws  # tanh(40) = 1 - 4e-35
-    assert motors.friction_torque(p, w, D, B, Cf, ws) == pytest.approx(B * w + Cf * p * D,
-                                                                       rel=1e-14)
-    assert motors.friction_torque(p, 0.0, D, B, Cf, ws) == 0.0
+    assert motors.friction_torque(p, w, D, B, Cf, ws, 0.0) == pytest.approx(
+        B * w + Cf * p * D, rel=1e-14)
+    assert motors.friction_torque(p, 0.0, D, B, Cf, ws, 0.0) == 0.0
+    # the constant bearing/seal term T_c adds with the sign of the motion, at any pressure
+    Tc = 10.0
+    assert motors.friction_torque(p, w, D, B, Cf, ws, Tc) == pytest.approx(
+        B * w + Cf * p * D + Tc, rel=1e-14)
+    assert motors.friction_torque(0.0, -w, D, B, Cf, ws, Tc) == pytest.approx(-B * w - Tc,
+                                                                              rel=1e-14)
+    assert motors.friction_torque(p, 0.0, D, B, Cf, ws, Tc) == 0.0
 
 
 def test_torque_balance_is_eq_6() -> None:

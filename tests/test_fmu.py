@@ -97,6 +97,9 @@ def test_parameter_starts_are_the_parameter_set_exactly(fmus: dict[str, Path],
               for sv in root.findall("./ModelVariables/ScalarVariable")}
     for section, cls in SECTIONS.items():
         for f in fields(cls):  # type: ignore[arg-type]
+            if "choices" in f.metadata:  # a text choice is fixed at build (no FMU variable)
+                assert f"{section}.{f.name}" not in starts
+                continue
             value = getattr(getattr(paper_params, section), f.name)
             text = starts[f"{section}.{f.name}"]
             assert text is not None
@@ -107,6 +110,8 @@ def test_schema_parameters_carry_unit_description_and_range_from_the_schema() ->
     by_name = {v.name: v for v in THRUSTER_VARIABLES}
     for section, cls in SECTIONS.items():
         for f in fields(cls):  # type: ignore[arg-type]
+            if "choices" in f.metadata:
+                continue
             v = by_name[f"{section}.{f.name}"]
             assert v.unit == f.metadata["unit"]
             assert v.description.startswith(f.metadata["doc"])

@@ -24,6 +24,8 @@ from azimuthsim.params.schema import SECTIONS
 ALL_FIELDS = [
     (section, f) for section, cls in SECTIONS.items() for f in dataclasses.fields(cls)
 ]
+NUMBER_FIELDS = [(section, f) for section, f in ALL_FIELDS if "choices" not in f.metadata]
+CHOICE_FIELDS = [(section, f) for section, f in ALL_FIELDS if "choices" in f.metadata]
 
 
 def _field_id(item: tuple[str, dataclasses.Field[Any]]) -> str:
@@ -54,9 +56,11 @@ def test_default_set_is_the_paper_set(paper_params: SlewingParams) -> None:
 
 
 def test_reference_values_lie_in_their_documented_ranges(reference_params: SlewingParams) -> None:
-    for section, f in ALL_FIELDS:
+    for section, f in NUMBER_FIELDS:
         value = getattr(getattr(reference_params, section), f.name)
         assert _within(float(value), f.metadata["range"]), f"{section}.{f.name} = {value}"
+    for section, f in CHOICE_FIELDS:
+        assert getattr(getattr(reference_params, section), f.name) in f.metadata["choices"]
 
 
 def test_paper_set_carries_table_1(paper_params: SlewingParams) -> None:
@@ -107,7 +111,22 @@ def test_derived_quantities(paper_params: SlewingParams) -> None:
 # --------------------------------------------------------------------------- metadata
 
 
-@pytest.mark.parametrize("item", ALL_FIELDS, ids=_field_id)
+@pytest.mark.parametrize("item", CHOICE_FIELDS, ids=_field_id)
+def test_every_choice_field_documents_its_choices(item: tuple[str, dataclasses.Field[Any]]
+                                                  ) -> None:
+    section, f = item
+    choices = f.metadata.get("choices")
+    assert isinstance(choices, tuple) and choices and all(isinstance(c, str) for c in choices)
+    assert isinstance(f.metadata.get("doc"), str) and f.metadata["doc"].strip()
+    # an unknown choice is refused naming the field and the allowed values
+    p = load_params("fs3510-paper")
+    d = params_to_dict(p)
+    d[section][f.name] = "euler"
+    with pytest.raises(ParameterError, match=rf"{section}\.{f.name}.*{choices[0]!r}"):
+        params_from_dict(d)
+
+
+@pytest.mark.parametrize("item", NUMBER_FIELDS, ids=_field_id)
 def test_every_field_documents_unit_doc_and_range(item: tuple[str, dataclasses.Field[Any]]) -> None:
     _, f = item
     unit, doc, rng = f.metadata.get("unit"), f.metadata.get("doc"), f.metadata.get("range")

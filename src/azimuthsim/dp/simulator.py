@@ -264,7 +264,8 @@ def steering_target(m: thr.ThrusterModel, wanted_rad: float, planned_rad: float,
     """Where a hydraulic azimuth is steered: the unconstrained (qp) direction ``wanted_rad``; if
     that lies in a forbidden sector, the sector's edge nearer to the thruster's current azimuth
     (the edge it reaches first, and a choice that does not flip while the wanted direction
-    wanders about inside the sector), :data:`SECTOR_CLEARANCE_RAD` outside it. Other thrusters
+    wanders about inside the sector); the sector widened by :data:`SECTOR_CLEARANCE_RAD` on
+    each side (a direction within the clearance counts as inside). Other thrusters
     keep the planned direction. The sectors
     are those in force (layout.active_sectors; ``available``: name -> availability, default
     all available).
@@ -277,13 +278,16 @@ def steering_target(m: thr.ThrusterModel, wanted_rad: float, planned_rad: float,
     """
     if m.spec.kind != "azimuth" or not m.hydraulic:
         return planned_rad
-    for lo, hi in active_sectors(m.spec, available or {}):
+    for lo0, hi0 in active_sectors(m.spec, available or {}):
+        # the sector widened by the clearance on each side: a wanted direction just outside
+        # the edge would let the overshoot carry the thrust in
+        lo, hi = lo0 - SECTOR_CLEARANCE_RAD, hi0 + SECTOR_CLEARANCE_RAD
         if in_sector(wanted_rad, (lo, hi)):
             d = (wanted_rad - lo) % (2.0 * math.pi)  # 0 < d < hi - lo (in_sector)
             lo_c, hi_c = wanted_rad - d, wanted_rad + (hi - lo - d)
             d_lo = abs(shortest_rotation(current_rad - lo_c))
             d_hi = abs(shortest_rotation(current_rad - hi_c))
             if d_lo <= d_hi:
-                return lo_c - SECTOR_CLEARANCE_RAD
-            return hi_c + SECTOR_CLEARANCE_RAD
+                return lo_c
+            return hi_c
     return wanted_rad

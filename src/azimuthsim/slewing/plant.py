@@ -177,14 +177,16 @@ ROS2_GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
 applied to photochemical dispersion problems", SIAM J. Sci. Comput. 20(4):1456-1480): L-stable,
 and second order for any matrix in place of the Jacobian (a W-method)."""
 
-JACOBIAN_STEP_PA = 1.0
-"""Pressure increment of the finite-difference Jacobian column d f / d p [Pa] (p ~ 1e7 Pa:
-rounding ~1e-9 relative, truncation nil: the pressure enters the right-hand side piecewise
-linearly)."""
+JACOBIAN_STEP_PA = 1e3
+"""Pressure increment of the finite-difference Jacobian column d f / d p [Pa]. The pressure
+enters the right-hand side piecewise linearly, so there is no truncation error away from the
+kinks; the rounding of f (~4e-7 Pa/s of ~4e9) divided by the step stays ~1e-11 of the column.
+(A W-method needs only an approximate J; a small rounding error matters for the agreement of the
+compiled and the readable path, whose last bits differ.)"""
 
-JACOBIAN_STEP_RAD_PER_S = 1e-6
-"""Motor-speed increment of the column d f / d omega [rad/s] (far below the friction smoothing
-speed, so the tanh is resolved)."""
+JACOBIAN_STEP_RAD_PER_S = 1e-4
+"""Motor-speed increment of the column d f / d omega [rad/s]: 5e-5 of the friction smoothing
+speed (truncation of the tanh's slope ~2e-5 relative, rounding ~1e-10)."""
 
 
 @jitable_inline

@@ -1,0 +1,57 @@
+#!/usr/bin/env python3
+"""The DP tables of docs/dp.md, for both slewing sets: every shipped scenario through the four
+dp-compare configurations (ideal/pinv, hydraulic/pinv, hydraulic/qp, hydraulic/qp-slew), once
+with the layout's fs3510-realistic and once with --slewing-params fs3510-paper.
+
+    python scripts/dp_tables.py [--out out/dp-tables] [--scenarios a,b,...]
+
+Writes one markdown file per scenario and set, and prints them; also the largest thrust a stern
+azimuth delivered inside an active forbidden sector (the sector rule of docs/dp.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from azimuthsim import io
+from azimuthsim.dp.metrics import dp_metrics, thrust_inside_sectors
+from azimuthsim.dp.report import COMPARE_CONFIGS
+from azimuthsim.dp.scenario import SCENARIO_NAMES, load_scenario
+from azimuthsim.dp.simulator import simulate_dp
+
+SETS = ("fs3510-realistic", "fs3510-paper")
+COLUMNS = (("rms_position_error_m", "RMS (m)", ".3f"), ("max_position_error_m", "max (m)", ".2f"),
+           ("max_heading_error_deg", "max heading (°)", ".2f"),
+           ("time_outside_footprint_s", "outside 2 m/1° (s)", ".1f"),
+           ("shaft_energy_MJ", "shaft energy (MJ)", ".0f"),
+           ("total_azimuth_travel_deg", "azimuth travel (°)", ".0f"))
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", type=Path, default=Path("out/dp-tables"))
+    ap.add_argument("--scenarios", default=",".join(SCENARIO_NAMES))
+    args = ap.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    for name in args.scenarios.split(","):
+        sc = load_scenario(name)
+        for sp in SETS:
+            rows = []
+            for mode, alloc in COMPARE_CONFIGS:
+                run = simulate_dp(sc, thrusters=mode, allocator=alloc, slewing_params=sp)
+                m = dp_metrics(run)
+                inside = thrust_inside_sectors(run)
+                worst = max(inside.values(), default=0.0) / 1e3
+                rows.append([f"{mode}/{alloc}"] + [format(m[k], f) for k, _, f in COLUMNS]
+                            + [f"{worst:.0f}"])
+            table = io.markdown_table(["configuration"] + [h for _, h, _ in COLUMNS]
+                                      + ["max thrust in a sector (kN)"], rows)
+            text = f"### {name}, {sp}\n\n{table}"
+            (args.out / f"{name}--{sp}.md").write_text(text, encoding="utf-8")
+            print(text, flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
