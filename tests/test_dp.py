@@ -236,15 +236,22 @@ def test_metrics_are_consistent() -> None:
 
 
 def test_weather_reversal_finding() -> None:
-    """The documented finding (docs/dp.md): in the squall with the tight DP tuning, hydraulic
-    slewing costs position accuracy over ideal thrusters, and qp-slew wins part of it back."""
+    """The documented findings (docs/dp.md) in the squall with the tight DP tuning. With the
+    realistic FS-3510 the hydraulics cost little (hydraulic/pinv within 25 % of ideal) and
+    qp-slew takes even that back; with the paper's sluggish slewing set, pinv loses the
+    footprint (more than 5x the ideal RMS) and qp-slew holds it (under 2x)."""
     sc = load_scenario("weather-reversal")
     rms = {}
-    for mode, alloc in (("ideal", "pinv"), ("hydraulic", "pinv"), ("hydraulic", "qp-slew")):
-        run = simulate_dp(sc, thrusters=mode, allocator=alloc)
-        rms[(mode, alloc)] = dp_metrics(run)["rms_position_error_m"]
-    assert rms[("hydraulic", "pinv")] > 1.5 * rms[("ideal", "pinv")]
-    assert rms[("hydraulic", "qp-slew")] < rms[("hydraulic", "pinv")]
+    for sp in ("fs3510-paper", None):  # the default run (realistic, qp-slew) last
+        for mode, alloc in (("ideal", "pinv"), ("hydraulic", "pinv"), ("hydraulic", "qp-slew")):
+            run = simulate_dp(sc, thrusters=mode, allocator=alloc, slewing_params=sp)
+            rms[(sp, mode, alloc)] = dp_metrics(run)["rms_position_error_m"]
+    ideal = rms[(None, "ideal", "pinv")]
+    assert rms[("fs3510-paper", "ideal", "pinv")] == ideal  # ideal thrusters do not slew
+    assert ideal < rms[(None, "hydraulic", "pinv")] < 1.25 * ideal
+    assert rms[(None, "hydraulic", "qp-slew")] < rms[(None, "hydraulic", "pinv")]
+    assert rms[("fs3510-paper", "hydraulic", "pinv")] > 5.0 * ideal
+    assert rms[("fs3510-paper", "hydraulic", "qp-slew")] < 2.0 * ideal
     # qp-slew (the last run) never commands a stern azimuth into its forbidden wake sector
     from azimuthsim.dp.layout import in_sector
 

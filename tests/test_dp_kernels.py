@@ -76,7 +76,7 @@ def test_steering_to_a_forbidden_sector_keeps_to_the_edge_on_the_thrusters_side(
     import math
 
     from azimuthsim.dp import thrusters as thr
-    from azimuthsim.dp.simulator import SECTOR_CLEARANCE_RAD as c
+    from azimuthsim.dp.simulator import SECTOR_CLEARANCE_RAD as C
     from azimuthsim.dp.simulator import steering_target
 
     sc = load_scenario("weather-reversal")
@@ -87,11 +87,11 @@ def test_steering_to_a_forbidden_sector_keeps_to_the_edge_on_the_thrusters_side(
     for wanted in (mid - 0.05, mid + 0.05, mid - 0.01, mid + 0.12):
         # thruster just below the sector: always the lower edge; just above: the upper one
         # (SECTOR_CLEARANCE_RAD outside the edge, against overshoot)
-        assert math.isclose(steering_target(m, wanted, 0.0, lo - 0.2), lo - c, abs_tol=1e-12)
-        assert math.isclose(steering_target(m, wanted, 0.0, hi + 0.2), hi + c, abs_tol=1e-12)
+        assert math.isclose(steering_target(m, wanted, 0.0, lo - 0.2), lo - C, abs_tol=1e-12)
+        assert math.isclose(steering_target(m, wanted, 0.0, hi + 0.2), hi + C, abs_tol=1e-12)
         # the same with the angles a few turns away: the answer stays next to `wanted`
         t = steering_target(m, wanted + 4 * math.pi, 0.0, lo - 0.2 - 2 * math.pi)
-        assert math.isclose(t, lo - c + 4 * math.pi, abs_tol=1e-9)
+        assert math.isclose(t, lo - C + 4 * math.pi, abs_tol=1e-9)
     # outside every sector: the wanted direction itself
     assert steering_target(m, hi + 0.3, 0.0, 0.0) == hi + 0.3
 

@@ -4,8 +4,6 @@ power, and the slewing set one flag away (issue: a real FS-3510 in the DP loop).
 from __future__ import annotations
 
 import math
-from functools import cache
-
 import numpy as np
 import pytest
 from hypothesis import given
@@ -16,7 +14,7 @@ from azimuthsim.dp.kernels import fleet_slew_windows, fleet_slew_windows_compile
 from azimuthsim.dp.layout import rotation_avoiding, sweeps_sector
 from azimuthsim.dp.metrics import thrust_inside_sectors
 from azimuthsim.dp.scenario import load_scenario
-from azimuthsim.dp.simulator import DPRun, simulate_dp
+from azimuthsim.dp.simulator import simulate_dp
 from azimuthsim.dp.steering_load import disc_mass_flow, motor_load_torque, steering_torque
 from azimuthsim.dp.thrusters import shaft_power
 from azimuthsim.params import load_params
@@ -104,16 +102,13 @@ def test_rotation_reaches_the_target_and_avoids_the_sector_when_it_can(a: float,
         assert not sweeps_sector(a, turn, SECTOR)
 
 
-@cache
-def weather_reversal(slewing: str, allocator: str) -> DPRun:
-    return simulate_dp(load_scenario("weather-reversal"), allocator=allocator,
-                       slewing_params=slewing)
-
-
-def test_weather_reversal_keeps_the_wakes_off_with_the_realistic_thrusters() -> None:
+@pytest.mark.parametrize("scenario", ["weather-reversal", "motors-lost"])
+def test_the_squall_keeps_the_wakes_off_with_the_realistic_thrusters(scenario: str) -> None:
     """No recorded tick where a stern azimuth inside its active sector delivers more than 5 %
-    of its rated thrust (the default run: fs3510-realistic, qp-slew)."""
-    run = simulate_dp(load_scenario("weather-reversal"))
+    of its rated thrust (the default run: fs3510-realistic, qp-slew). motors-lost needs the
+    clearance outside the sector edges: a wanted direction 0.07 deg outside AZ1's edge let the
+    overshoot carry 96 kN in before it was widened."""
+    run = simulate_dp(load_scenario(scenario))
     worst = thrust_inside_sectors(run)
     assert set(worst) == {"AZ1-port", "AZ2-stbd"}
     for spec in run.scenario.thrusters:

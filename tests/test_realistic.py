@@ -4,6 +4,7 @@ fs3510-realistic` measures it: a step from rest, no load, the optimizer on, 100 
 
 from __future__ import annotations
 
+import itertools
 import math
 from functools import cache
 
@@ -122,7 +123,7 @@ def test_ros2_converges_to_the_reference_at_second_order() -> None:
     for n in (1, 2, 4, 8):
         q = replace(p, numerics=replace(p.numerics, substeps=n))
         errs.append(float(np.max(np.abs(simulate_step(q, s).azimuth_rad - ref.azimuth_rad))))
-    ratios = [a / b for a, b in zip(errs, errs[1:], strict=False)]
+    ratios = [a / b for a, b in itertools.pairwise(errs)]
     assert all(r > 1.3 for r in ratios), (errs, ratios)
     assert 2.5 < ratios[-1] < 6.0, (errs, ratios)
 

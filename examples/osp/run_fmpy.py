@@ -26,7 +26,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=Path("out/osp"),
                         help="folder for the FMU and the results")
     parser.add_argument("--params", default="fs3510-paper",
-                        help="parameter set: fs3510-paper, fs3510-physical or FILE.toml")
+                        help="parameter set: fs3510-paper (default: the documented comparison), "
+                             "fs3510-physical, fs3510-realistic or FILE.toml")
     parser.add_argument("--target-deg", type=float, default=180.0,
                         help="setpoint step from 0 deg at t = 0, deg")
     parser.add_argument("--duration-s", type=float, default=40.0,

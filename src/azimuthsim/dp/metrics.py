@@ -20,7 +20,8 @@ def dp_metrics(run: DPRun, *, settle_s: float | None = None) -> dict[str, float]
 
     Position error: horizontal distance from the operator's setpoint; heading error: wrapped
     difference to the setpoint heading. Energy: the thrusters' shaft energy (actuator-disc power
-    over each thruster's figure of merit, dp.thrusters.shaft_power). Azimuth travel: total angle turned by all azimuth thrusters.
+    over each thruster's figure of merit, dp.thrusters.shaft_power). Azimuth travel: total
+    angle turned by all azimuth thrusters.
     """
     c = run.columns
     t = c["time_s"]
