@@ -7,6 +7,7 @@ from __future__ import annotations
 import itertools
 import math
 from functools import cache
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -136,3 +137,21 @@ def test_realistic_set_uses_its_own_physics() -> None:
     assert p.motor.constant_friction_Nm > 0 and p.circuit.pressure_override_Pa > 0
     assert p.controller.motor_speed_limit_rad_per_s * RPM == pytest.approx(1700.0)
     assert p.numerics.integrator == "ros2"
+
+
+def test_the_cli_runs_the_realistic_set(tmp_path: Path) -> None:
+    """`azimuthsim step --params fs3510-realistic` is the run measured above: its CSV has the
+    90 deg turn complete (within 1 deg and staying) by 9 s, at no more than 3 rpm of slew."""
+    from typer.testing import CliRunner
+
+    from azimuthsim.cli import app
+
+    out = tmp_path / "run.csv"
+    res = CliRunner().invoke(app, ["step", "--params", NAME, "--target-deg", "90",
+                                   "--duration-s", "20", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    rows = np.genfromtxt(out, delimiter=",", names=True, comments="#")
+    outside = np.abs(rows["azimuth_deg"] - 90.0) > 1.0
+    assert not outside[-1]
+    assert rows["time_s"][np.nonzero(outside)[0][-1] + 1] <= 9.0
+    assert np.max(np.abs(rows["slew_rate_rpm"])) <= 3.0
