@@ -4,6 +4,7 @@ power, and the slewing set one flag away (issue: a real FS-3510 in the DP loop).
 from __future__ import annotations
 
 import math
+
 import numpy as np
 import pytest
 from hypothesis import given

@@ -35,14 +35,13 @@ How it is solved (docs/allocation.md has the measurements behind each step):
    polishing idea of OSQP in numpy, checked for feasibility and multiplier signs), first with
    B u = tau as an equality (demand met exactly, no 1/Q bias), else for the penalized cost.
 5. If OSQP raises or returns non-finite values, pinv + saturation (+ wedge projection for
-   qp-slew) answers with status "solver-fallback"; if it stops at its iteration or time limit,
+   qp-slew) answers with status "solver-fallback"; if it stops at its iteration cap,
    the better (by the QP's cost) of its admissible iterate and that fallback is returned.
 """
 
 from __future__ import annotations
 
 import math
-import time
 import warnings
 from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
@@ -72,7 +71,7 @@ from azimuthsim.errors import InputError
 
 DEFAULT_SLACK_WEIGHT = 1e6  # Q, scaled units (see retry.py for the second, stiffer solve)
 QP_OPTIONS = ("weights", "shortfall_tol", "slack_weight", "polygon_sides", "eps_abs", "eps_rel",
-              "max_iter", "polish", "time_limit_s", "osqp_settings")
+              "max_iter", "polish", "osqp_settings")
 
 _SOLVED = (int(osqp.SolverStatus.OSQP_SOLVED), int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE))
 _MAX_ITER = int(osqp.SolverStatus.OSQP_MAX_ITER_REACHED)
@@ -115,8 +114,9 @@ class QpAllocator:
 
     Options: ``weights`` (per thruster, default 1), ``slack_weight`` Q (default 1e6, in scaled
     units where the weights are O(1)), ``polygon_sides`` N (default 16, >= 4), OSQP ``eps_abs`` /
-    ``eps_rel`` (default 1e-6), ``max_iter`` (4000 ADMM iterations per call, over all chunks),
-    ``time_limit_s`` (0.05 per call), ``polish`` (True: the shortcut of step 2 and the refinement
+    ``eps_rel`` (default 1e-6), ``max_iter`` (4000 ADMM iterations per call, over all chunks:
+    an iteration cap, never a wall-clock limit, so that an allocation does not depend on the
+    machine's load), ``polish`` (True: the shortcut of step 2 and the refinement
     of step 4), ``osqp_settings`` (passed on to OSQP), ``shortfall_tol`` (1e-4, scaled, for status
     "ok").
 
@@ -131,7 +131,7 @@ class QpAllocator:
                  shortfall_tol: float = DEFAULT_SHORTFALL_TOL,
                  slack_weight: float = DEFAULT_SLACK_WEIGHT,
                  polygon_sides: int = 16, eps_abs: float = 1e-6, eps_rel: float = 1e-6,
-                 max_iter: int = 4000, polish: bool = True, time_limit_s: float = 0.05,
+                 max_iter: int = 4000, polish: bool = True,
                  osqp_settings: Mapping[str, Any] | None = None) -> None:
         self.specs = specs
         g = self._geom = make_geometry(specs, weights)
@@ -139,12 +139,12 @@ class QpAllocator:
         Q = _positive("slack_weight", slack_weight)
         N = int(_positive("polygon_sides", polygon_sides, integer=True, minimum=3.5))
         self._max_iter = int(_positive("max_iter", max_iter, integer=True))
-        self._time_limit_s = _positive("time_limit_s", time_limit_s)
         self._first_chunk = min(FIRST_CHUNK_ITER, self._max_iter)
         self._osqp_max_iter = self._first_chunk
         settings: dict[str, Any] = {
             "eps_abs": _positive("eps_abs", eps_abs), "eps_rel": _positive("eps_rel", eps_rel),
-            "max_iter": self._first_chunk, "time_limit": self._time_limit_s,
+            # no wall-clock limit (OSQP's default 1e10 s stands): iteration caps only
+            "max_iter": self._first_chunk,
             # OSQP's own polishing prints to stdout from C; ``polish`` runs _refine instead
             "polishing": False, "warm_starting": True, "verbose": False,
             # the problem is already in O(1) units; OSQP's Ruiz equilibration of the Q-dominated
@@ -425,7 +425,6 @@ class QpAllocator:
         lo_v, hi_v = np.maximum(lo - z0, -_OSQP_INF), np.minimum(hi - z0, _OSQP_INF)
         self.last_refined = "no"
         self.last_iterations = 0
-        deadline = time.perf_counter() + self._time_limit_s
         chunk, done, first = self._first_chunk, 0, True
         while True:
             chunk = min(chunk, self._max_iter - done)
@@ -451,8 +450,7 @@ class QpAllocator:
                     self.last_refined = "demand-exact" if refined[1] else "penalized"
                     self.last_iterations = done
                     return refined[0], True
-            if solved or status_val != _MAX_ITER or done >= self._max_iter \
-                    or time.perf_counter() > deadline:
+            if solved or status_val != _MAX_ITER or done >= self._max_iter:
                 self.last_iterations = done
                 return x, solved
             chunk *= 2  # not certified yet: continue ADMM from where it stopped
