@@ -3,6 +3,7 @@ power, and the slewing set one flag away (issue: a real FS-3510 in the DP loop).
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -29,9 +30,11 @@ D = 3.5
 
 
 def test_zero_thrust_and_zero_inflow_give_zero_torque() -> None:
-    assert steering_torque(0.0, 0.7, 0.0, 0.0, D, -1.2, RHO) == 0.0
-    # thrust alone (bollard, no inflow): no transverse momentum to take, no torque
-    assert steering_torque(5e5, 0.7, 0.0, 0.0, D, -1.2, RHO) == 0.0
+    assert steering_torque(0.0, 0.7, 0.0, 0.0, 0.0, D, -1.2, RHO) == 0.0
+    # slewing without thrust: no stream to turn, no torque
+    assert steering_torque(0.0, 0.7, 0.05, 0.0, 0.0, D, -1.2, RHO) == 0.0
+    # thrust alone (bollard, no inflow, not slewing): no transverse momentum, no torque
+    assert steering_torque(5e5, 0.7, 0.0, 0.0, 0.0, D, -1.2, RHO) == 0.0
 
 
 def test_bollard_mass_flow_is_momentum_theory() -> None:
@@ -42,22 +45,35 @@ def test_bollard_mass_flow_is_momentum_theory() -> None:
     assert 2 * RHO * area * u_i**2 == pytest.approx(5e5, rel=1e-12)
 
 
-@given(st.floats(0.0, 5e5), st.floats(-math.pi, math.pi), st.floats(-2.0, 2.0),
-       st.floats(-2.0, 2.0), st.floats(-1.5, 1.5))
-def test_torque_is_lever_times_side_momentum_flux(thrust: float, a: float, wu: float, wv: float,
-                                                  lever: float) -> None:
-    """tau = d m_dot v_perp; odd in the transverse flow, linear in the lever; the axial inflow
-    only raises the mass flow (momentum theory), never reverses the torque."""
-    tau = steering_torque(thrust, a, wu, wv, D, lever, RHO)
-    v_perp = -wu * math.sin(a) + wv * math.cos(a)
-    v_ax = -(wu * math.cos(a) + wv * math.sin(a))
-    m = disc_mass_flow(thrust, v_ax, math.pi * D**2 / 4, RHO)
-    assert tau == pytest.approx(lever * m * v_perp, rel=1e-9, abs=1e-9)
-    # the transverse flow mirrored about the thrust axis: the torque reverses
-    wu2 = wu + 2.0 * v_perp * math.sin(a)
-    wv2 = wv - 2.0 * v_perp * math.cos(a)
-    assert steering_torque(thrust, a, wu2, wv2, D, lever, RHO) == pytest.approx(
-        -tau, rel=1e-9, abs=1e-6)
+@given(st.floats(1e3, 5e5), st.floats(-math.pi, math.pi), st.floats(-2.0, 2.0),
+       st.floats(-1.5, 1.5))
+def test_cross_flow_torque_is_odd_and_linear_in_the_cross_flow(thrust: float, a: float,
+                                                                v_perp: float, lever: float
+                                                                ) -> None:
+    """With no axial inflow the mass flow is the bollard one, so the torque is linear in the
+    transverse flow (doubling it doubles the torque), odd in it, and odd in the lever."""
+    n = (-math.sin(a), math.cos(a))  # the cross-flow direction of this azimuth
+
+    def tau(v: float, d: float) -> float:
+        return steering_torque(thrust, a, 0.0, v * n[0], v * n[1], D, d, RHO)
+
+    t1 = tau(v_perp, lever)
+    assert tau(2 * v_perp, lever) == pytest.approx(2 * t1, rel=1e-9, abs=1e-6)
+    assert tau(-v_perp, lever) == pytest.approx(-t1, rel=1e-9, abs=1e-6)
+    assert tau(v_perp, -lever) == pytest.approx(-t1, rel=1e-9, abs=1e-6)
+
+
+@given(st.floats(1e3, 5e5), st.floats(-math.pi, math.pi), st.floats(-0.3, 0.3),
+       st.floats(0.1, 1.5))
+def test_slewing_under_thrust_is_damped(thrust: float, a: float, slew: float, d: float
+                                        ) -> None:
+    """In still water the disc's own sideways motion d omega gives tau = -d^2 m_dot omega:
+    it always opposes the slewing (dissipates), for a pulling or a pushing unit."""
+    for lever in (d, -d):
+        tau = steering_torque(thrust, a, slew, 0.0, 0.0, D, lever, RHO)
+        assert tau * slew <= 0.0
+        m = disc_mass_flow(thrust, 0.0, math.pi * D**2 / 4, RHO)
+        assert tau == pytest.approx(-lever * lever * m * slew, rel=1e-12, abs=1e-9)
 
 
 def test_motor_load_is_the_ring_torque_through_the_gear() -> None:
@@ -134,24 +150,59 @@ def test_thrust_inside_sectors_sees_a_violation() -> None:
 
 
 @pytest.mark.parametrize("name", ["fs3510-realistic", "fs3510-paper", "fs3510-physical"])
-def test_slew_window_is_monotone_over_load_and_motors(name: str) -> None:
-    """Never larger loaded or degraded than intact and unloaded, and non-increasing as the
-    load grows and as motors are lost."""
+def test_slew_window_never_grows_with_load_or_lost_motors(name: str) -> None:
+    """Each side of the window (back and ahead), for loads of either sign and 6 down to 1
+    motors: never wider than the same thruster unloaded, than the intact thruster under the
+    same load, or than the intact, unloaded thruster; and, with the load's magnitude, never
+    wider as it grows."""
     p = load_params(name)
 
-    def ahead(n: int, load: float) -> float:
+    def window(n: int, load: float) -> tuple[float, float]:
         return slew_window_from_rest(p, healthy_motors=n, load_torque_Nm=load,
-                                     outer_period_s=1.0, inner_period_s=0.01)[1]
+                                     outer_period_s=1.0, inner_period_s=0.01)
 
-    grid = {(n, t): ahead(n, t) for n in (6, 5, 4, 3) for t in (0.0, 30.0, 60.0, 90.0)}
-    intact = grid[(6, 0.0)]
-    assert intact > 0
-    for (n, t), v in grid.items():
-        assert v <= intact * (1 + 1e-12)
-        if t > 0:
-            assert v <= grid[(n, t - 30.0)] * (1 + 1e-12)
-        if n < 6:
-            assert v <= grid[(n + 1, t)] * (1 + 1e-12)
+    loads = (-90.0, -60.0, -30.0, 0.0, 30.0, 60.0, 90.0)
+    w = {(n, t): window(n, t) for n in range(6, 0, -1) for t in loads}
+    tol = 1e-9
+    for (n, t), (lo, hi) in w.items():
+        assert lo <= hi
+        for ref in ((n, 0.0), (6, t), (6, 0.0)):
+            r_lo, r_hi = w[ref]
+            # the side towards +: no further than the reference's, unless the window is the
+            # single point of a back-driven drive (then it lies beyond every reference)
+            if lo < hi:
+                assert hi <= r_hi + tol and lo >= r_lo - tol, ((n, t), ref)
+        if abs(t) > 0 and lo < hi:
+            smaller = (n, math.copysign(abs(t) - 30.0, t))
+            s_lo, s_hi = w[smaller]
+            assert hi - lo <= s_hi - s_lo + tol, ((n, t), smaller)
+
+
+@pytest.mark.parametrize("name", ["fs3510-realistic", "fs3510-paper"])
+def test_slew_window_shrinks_as_motors_are_lost(name: str) -> None:
+    """Between degraded levels nothing is forced by the clamp: this is the model's own
+    behaviour for the shipped sets (unloaded and at 30 N*m)."""
+    p = load_params(name)
+    for load in (0.0, 30.0):
+        widths = []
+        for n in range(6, 0, -1):
+            lo, hi = slew_window_from_rest(p, healthy_motors=n, load_torque_Nm=load,
+                                           outer_period_s=1.0, inner_period_s=0.01)
+            widths.append(hi - lo)
+        assert all(b <= a + 1e-9 for a, b in itertools.pairwise(widths)), widths
+
+
+def test_a_back_driven_thruster_gets_the_point_it_is_pushed_to() -> None:
+    """One motor left against 90 N*m: the load back-drives the drive; the window is the one
+    position of the thruster's own prediction nearest the references, not a point no case
+    reaches."""
+    p = load_params("fs3510-realistic")
+    lo, hi = slew_window_from_rest(p, healthy_motors=1, load_torque_Nm=90.0, outer_period_s=1.0,
+                                   inner_period_s=0.01)
+    assert lo == hi < 0.0  # pushed back
+    run = simulate_step(p, StepScenario(target_rad=math.radians(179.0), duration_s=2.0,
+                                        healthy_motors=1, load_torque_Nm=90.0))
+    assert hi == pytest.approx(float(run.azimuth_rad[100]), rel=1e-6)
 
 
 def test_slew_window_from_rest_is_what_the_thruster_does() -> None:

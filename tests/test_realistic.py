@@ -129,14 +129,17 @@ def test_ros2_converges_to_the_reference_at_second_order() -> None:
     assert 2.5 < ratios[-1] < 6.0, (errs, ratios)
 
 
-def test_realistic_set_uses_its_own_physics() -> None:
-    """The set is what docs/parameters.md says: J/k^2 plus the motors and gear, constant
-    friction, a finite override, the motor-speed limit, ROS2."""
+def test_the_relief_is_not_the_normal_operating_mode() -> None:
+    """On a 180 deg turn from rest the realistic drive never reaches its 21 MPa cut-off (the
+    paper set sits on +-21 MPa for 18 s of it): the drive is speed-limited, not torque-limited,
+    and the starting pressure is that of the friction and the rotors' acceleration."""
     p = load_params(NAME)
-    assert p.motor.shaft_inertia_kg_m2 == pytest.approx(1e4 / 695.0**2 + 6 * 4e-4 + 2e-3)
-    assert p.motor.constant_friction_Nm > 0 and p.circuit.pressure_override_Pa > 0
-    assert p.controller.motor_speed_limit_rad_per_s * RPM == pytest.approx(1700.0)
-    assert p.numerics.integrator == "ros2"
+    run = run_of(180.0)
+    assert np.max(np.abs(run.pressure_Pa)) < 0.25 * p.circuit.pressure_limit_Pa
+    paper = simulate_step(load_params("fs3510-paper"),
+                          StepScenario(target_rad=math.pi, duration_s=45.0), engine="compiled")
+    at_limit = np.abs(paper.pressure_Pa) >= 21e6 * (1 - 1e-9)
+    assert np.count_nonzero(at_limit) * 0.01 > 10.0
 
 
 def test_the_cli_runs_the_realistic_set(tmp_path: Path) -> None:

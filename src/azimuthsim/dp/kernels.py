@@ -111,11 +111,12 @@ def record_row(
 def steering_loads(
     kind: np.ndarray, thrust_N: np.ndarray, azimuth_rad: np.ndarray, x_m: np.ndarray,
     y_m: np.ndarray, propeller_diameter_m: np.ndarray, steering_lever_m: np.ndarray,
-    gear_ratio: np.ndarray, psi: float, u: float, v: float, r: float, current_north: float,
-    current_east: float, load_torque_Nm: np.ndarray,
+    gear_ratio: np.ndarray, slewing: np.ndarray, psi: float, u: float, v: float, r: float,
+    current_north: float, current_east: float, load_torque_Nm: np.ndarray,
 ) -> None:
-    """T_L of every hydraulic azimuth (dp.steering_load) from its thrust and the water's
-    velocity relative to it: the current in b less the thruster's velocity (u - r y, v + r x)."""
+    """T_L of every hydraulic azimuth (dp.steering_load) from its thrust, its slew rate and the
+    water's velocity relative to its steering axis: the current in b less the hull's velocity
+    there (u - r y, v + r x)."""
     c, s = math.cos(psi), math.sin(psi)
     uc, vc = c * current_north + s * current_east, -s * current_north + c * current_east
     for i in range(kind.shape[0]):
@@ -123,7 +124,8 @@ def steering_loads(
             continue
         wu = uc - (u - r * y_m[i])
         wv = vc - (v + r * x_m[i])
-        tau = steering_torque(thrust_N[i], azimuth_rad[i], wu, wv, propeller_diameter_m[i],
+        slew = slewing[i, 2] / gear_ratio[i]  # eq. (15): omega_M / k
+        tau = steering_torque(thrust_N[i], azimuth_rad[i], slew, wu, wv, propeller_diameter_m[i],
                               steering_lever_m[i], RHO_WATER_KG_PER_M3)
         load_torque_Nm[i] = motor_load_torque(tau, gear_ratio[i])
 
@@ -205,7 +207,7 @@ def dp_segment(
                            thrust_cmd_N, slewing, propeller_diameter_m, figure_of_merit,
                            available, load_torque_Nm)
             steering_loads(kind, thrust, az, x_m, y_m, propeller_diameter_m, steering_lever_m,
-                           gear_ratio, x[2], x[3], x[4], x[5], env_current[kv, 0],
+                           gear_ratio, slewing, x[2], x[3], x[4], x[5], env_current[kv, 0],
                            env_current[kv, 1], load_torque_Nm)
             for j in range(6):
                 if not math.isfinite(x[j]):

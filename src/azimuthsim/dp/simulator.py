@@ -211,12 +211,21 @@ def simulate_dp(
             centre = np.where(hydraulic, az_now + 0.5 * (windows[:, 0] + windows[:, 1]), az_now)
             limits = np.where(hydraulic, 0.5 * (windows[:, 1] - windows[:, 0]),
                               np.where(is_azimuth, IDEAL_WINDOW_RAD, 0.0))
+            up = {n: bool(v) for n, v in zip(names, avail, strict=True)}
+            for i in np.nonzero(hydraulic)[0]:
+                secs = active_sectors(specs[i], up)
+                if any(in_sector(float(centre[i]), sec) for sec in secs) and not any(
+                        in_sector(float(az_now[i]), sec) for sec in secs):
+                    # a centre inside a sector the thruster is not in would make qp-slew's
+                    # wedge look for a way out of it: keep the actual azimuth and the narrower
+                    # side of the window, symmetric
+                    centre[i] = az_now[i]
+                    limits[i] = max(0.0, min(-windows[i, 0], windows[i, 1]))
             # (pinv and qp take no limits: they get the actual azimuths)
             res = alloc.allocate(tau_cmd, centre if steer is not None else az_now, avail,
                                  limits)
             thrust_cmd[:] = res.thrust_N
             az_cmd = np.asarray(res.azimuth_rad, dtype=float)
-            up = {n: bool(v) for n, v in zip(names, avail, strict=True)}
             # qp-slew plans the thrust with the directions the thrusters can have this period,
             # and steers each hydraulic azimuth to where the unconstrained qp wants it, so that
             # the slewing loop turns at its own speed (docs/dp.md); with every allocator a

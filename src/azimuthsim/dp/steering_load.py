@@ -3,8 +3,9 @@
 A ducted propeller in a cross-flow turns the stream it draws in into its own axis: the water
 entering the disc with the transverse velocity v_perp leaves along the axis, so the thruster
 takes the transverse momentum flux m_dot v_perp as a side force at the disc (a momentum balance
-over the stream tube, the argument behind the side force of a propeller in oblique flow; the
-duct is assumed to straighten the captured stream fully, which makes this an upper estimate).
+over the stream tube, the argument behind the side force of a propeller in oblique flow). It is
+an order-of-magnitude model, rather a low one: the open-disc mass flow below is 1/sqrt(2) of a
+ducted propeller's whose wake does not contract, and the duct's own ring-wing lift is left out.
 The mass flow is that of Rankine-Froude actuator-disc momentum theory (the model behind the
 bollard-pull relation T ~ n^2 of Fossen 2021 sec. 9.1):
 
@@ -15,11 +16,13 @@ force acts at the disc, a lever d ahead of the vertical steering axis along the 
 (d > 0: a pulling propeller whose nozzle sits ahead of the leg; d < 0: pushing). About the
 steering axis (z down, positive = increasing azimuth, from +x towards +y):
 
-    tau_steer = d m_dot v_perp,   v_perp = v_w . (-sin a, cos a)
+    tau_steer = d m_dot (v_perp - d omega_az),   v_perp = v_w . (-sin a, cos a)
 
-where v_w is the water velocity relative to the thruster in b (current less the thruster's
-own velocity u - r y, v + r x) and a the azimuth. Zero thrust and zero inflow give zero torque
-(m_dot = 0); the torque is odd in v_perp and proportional to the lever. It reaches the motors
+where v_w is the water velocity relative to the thruster's steering axis in b (current less
+the hull's velocity there, u - r y, v + r x), a the azimuth and omega_az the slew rate: slewing
+moves the disc sideways at d omega_az, so the term -d^2 m_dot omega_az damps the slewing (at full
+thrust and 2.4 rpm about 18 kN m at the ring). Zero thrust and zero inflow give zero torque
+(m_dot = 0); the torque is odd in the relative cross-flow. It reaches the motors
 through the gear (eq. 15): T_L = -tau_steer / k at the motor shaft (eq. 6 subtracts T_L from
 the drive; a torque that turns the azimuth forward helps positive motor rotation).
 
@@ -45,14 +48,14 @@ def disc_mass_flow(thrust_N: float, axial_inflow_m_per_s: float, disc_area_m2: f
 
 
 @jitable
-def steering_torque(thrust_N: float, azimuth_rad: float, water_u_m_per_s: float,
-                    water_v_m_per_s: float, propeller_diameter_m: float, lever_m: float,
-                    rho_kg_per_m3: float) -> float:
+def steering_torque(thrust_N: float, azimuth_rad: float, slew_rate_rad_per_s: float,
+                    water_u_m_per_s: float, water_v_m_per_s: float, propeller_diameter_m: float,
+                    lever_m: float, rho_kg_per_m3: float) -> float:
     """tau_steer [N m] about the steering axis (module docstring); ``water_u/v``: the water
-    velocity relative to the thruster in b."""
+    velocity relative to the steering axis in b."""
     c, s = math.cos(azimuth_rad), math.sin(azimuth_rad)
     v_axial = -(water_u_m_per_s * c + water_v_m_per_s * s)  # flow into the disc from ahead
-    v_perp = -water_u_m_per_s * s + water_v_m_per_s * c
+    v_perp = -water_u_m_per_s * s + water_v_m_per_s * c - lever_m * slew_rate_rad_per_s
     area = 0.25 * math.pi * propeller_diameter_m * propeller_diameter_m
     return lever_m * disc_mass_flow(thrust_N, v_axial, area, rho_kg_per_m3) * v_perp
 

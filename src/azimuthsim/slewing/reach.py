@@ -9,12 +9,13 @@ forward over one outer period from the present state, once with a target half a 
 (eq. 14 with delta_beta = +pi) and once half a turn back, inputs held (load torque, healthy
 motors). The two azimuth changes bound the window [lo, hi] the thruster can reach.
 
-Conservative by construction (:func:`slew_window`): a degraded thruster's window is cut to the
-intact thruster's under the same load, and a loaded one's to the intact, unloaded thruster's,
-all from the same state, so a loaded or degraded thruster never gets a larger window than the
-intact (and unloaded) one, even where its model would turn faster (a flow-limited drive with
-fewer motors, a load torque that pushes the turn along), and the window shrinks monotonically
-as motors are lost.
+Conservative by construction (:func:`slew_window`): the window is cut to that of the same
+thruster unloaded, of the intact thruster under the same load and of the intact thruster
+unloaded, all from the same state, so a loaded or degraded thruster never gets a larger window
+(on either side) than the unloaded or intact one, even where its model would turn faster (a
+flow-limited drive with fewer motors, a load torque that pushes the turn along). Between two
+degraded levels (5 and 4 motors, say) nothing is forced: the window is what the model gives
+(tested to shrink as motors are lost for the shipped sets).
 
 Everything is ``@jitable``: :func:`fleet_slew_windows` runs compiled in the DP loop (dp.kernels)
 and as Python in the readable paths and tests; `azimuthsim constraints` reports the same
@@ -54,6 +55,20 @@ def reachable_turn(
 
 
 @jitable
+def _window(
+    x: PlantState, n_ticks: int, gear_ratio: float, gains: Gains, swash_limit_rad: float,
+    load_torque_Nm: float, displacement_m3_per_rad: float, c: PlantConstants,
+    inner_period_s: float, substeps: int,
+) -> tuple[float, float]:
+    """(back, ahead) of one case: :func:`reachable_turn` in both directions."""
+    lo = reachable_turn(x, -1.0, n_ticks, gear_ratio, gains, swash_limit_rad, load_torque_Nm,
+                        displacement_m3_per_rad, c, inner_period_s, substeps)
+    hi = reachable_turn(x, 1.0, n_ticks, gear_ratio, gains, swash_limit_rad, load_torque_Nm,
+                        displacement_m3_per_rad, c, inner_period_s, substeps)
+    return lo, hi
+
+
+@jitable
 def slew_window(
     x: PlantState, n_ticks: int, gear_ratio: float, gains: Gains, swash_limit_rad: float,
     load_torque_Nm: float, displacement_m3_per_rad: float, intact_swash_limit_rad: float,
@@ -61,32 +76,39 @@ def slew_window(
     substeps: int,
 ) -> tuple[float, float]:
     """(lo, hi): the azimuth changes [rad] reachable within ``n_ticks`` turning back and ahead
-    as hard as the controller allows, each no larger than the intact thruster's under the same
-    load and the intact, unloaded thruster's, from the same state (module docstring)."""
-    hi = reachable_turn(x, 1.0, n_ticks, gear_ratio, gains, swash_limit_rad, load_torque_Nm,
-                        displacement_m3_per_rad, c, inner_period_s, substeps)
-    lo = reachable_turn(x, -1.0, n_ticks, gear_ratio, gains, swash_limit_rad, load_torque_Nm,
-                        displacement_m3_per_rad, c, inner_period_s, substeps)
+    as hard as the controller allows (module docstring).
+
+    The thruster's own prediction, intersected with those of the same thruster unloaded, of
+    the intact thruster under the same load and of the intact thruster unloaded (each only
+    where it differs): so neither side grows when load is added (on the side the load helps
+    too) or when motors are lost. Where the intersection is empty (a load that back-drives a
+    degraded drive: it moves where no reference case goes), the point of the thruster's own
+    window nearest the references: the clamp removes optimism, it never invents a position.
+    """
+    own_lo, own_hi = _window(x, n_ticks, gear_ratio, gains, swash_limit_rad, load_torque_Nm,
+                             displacement_m3_per_rad, c, inner_period_s, substeps)
+    ref_lo, ref_hi = -math.inf, math.inf  # the reference cases' intersection
+    loaded = load_torque_Nm != 0.0
     degraded = displacement_m3_per_rad != intact_displacement_m3_per_rad
-    if degraded:  # no more than the intact thruster under the same load
-        hi = min(hi, reachable_turn(x, 1.0, n_ticks, gear_ratio, gains, intact_swash_limit_rad,
-                                    load_torque_Nm, intact_displacement_m3_per_rad, c,
-                                    inner_period_s, substeps))
-        lo = max(lo, reachable_turn(x, -1.0, n_ticks, gear_ratio, gains,
-                                    intact_swash_limit_rad, load_torque_Nm,
-                                    intact_displacement_m3_per_rad, c, inner_period_s,
-                                    substeps))
-    if load_torque_Nm != 0.0:  # ... nor than the intact, unloaded one
-        hi = min(hi, reachable_turn(x, 1.0, n_ticks, gear_ratio, gains, intact_swash_limit_rad,
-                                    0.0, intact_displacement_m3_per_rad, c, inner_period_s,
-                                    substeps))
-        lo = max(lo, reachable_turn(x, -1.0, n_ticks, gear_ratio, gains,
-                                    intact_swash_limit_rad, 0.0, intact_displacement_m3_per_rad,
-                                    c, inner_period_s, substeps))
-    if lo > hi:  # both sides pushed the same way by the clamp: the state's own drift
-        mid = 0.5 * (lo + hi)
-        lo = hi = mid
-    return lo, hi
+    if loaded:  # the same thruster, unloaded
+        lo, hi = _window(x, n_ticks, gear_ratio, gains, swash_limit_rad, 0.0,
+                         displacement_m3_per_rad, c, inner_period_s, substeps)
+        ref_lo, ref_hi = max(ref_lo, lo), min(ref_hi, hi)
+    if degraded:  # the intact thruster under the same load
+        lo, hi = _window(x, n_ticks, gear_ratio, gains, intact_swash_limit_rad, load_torque_Nm,
+                         intact_displacement_m3_per_rad, c, inner_period_s, substeps)
+        ref_lo, ref_hi = max(ref_lo, lo), min(ref_hi, hi)
+    if loaded and degraded:  # the intact thruster, unloaded
+        lo, hi = _window(x, n_ticks, gear_ratio, gains, intact_swash_limit_rad, 0.0,
+                         intact_displacement_m3_per_rad, c, inner_period_s, substeps)
+        ref_lo, ref_hi = max(ref_lo, lo), min(ref_hi, hi)
+    lo, hi = max(own_lo, ref_lo), min(own_hi, ref_hi)
+    if lo <= hi:
+        return lo, hi
+    # empty: the point of the own window nearest the references (their middle, clipped in)
+    mid = 0.5 * (ref_lo + ref_hi)
+    q = min(max(mid, own_lo), own_hi)
+    return q, q
 
 
 def slew_window_from_rest(
