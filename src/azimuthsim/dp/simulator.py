@@ -212,7 +212,7 @@ def simulate_dp(
             limits = np.where(hydraulic, 0.5 * (windows[:, 1] - windows[:, 0]),
                               np.where(is_azimuth, IDEAL_WINDOW_RAD, 0.0))
             up = {n: bool(v) for n, v in zip(names, avail, strict=True)}
-            for i in np.nonzero(hydraulic)[0]:
+            for i in (j for j, h in enumerate(hydraulic) if h):
                 secs = active_sectors(specs[i], up)
                 if any(in_sector(float(centre[i]), sec) for sec in secs) and not any(
                         in_sector(float(az_now[i]), sec) for sec in secs):
