@@ -185,7 +185,7 @@ kinks; the rounding of f (~4e-7 Pa/s of ~4e9) divided by the step stays ~1e-11 o
 compiled and the readable path, whose last bits differ.)"""
 
 JACOBIAN_STEP_RAD_PER_S = 1e-4
-"""Motor-speed increment of the column d f / d omega [rad/s]: 5e-5 of the friction smoothing
+"""Motor-speed increment of the column d f / d omega [rad/s]: 2e-5 of the friction smoothing
 speed (truncation of the tanh's slope ~2e-5 relative, rounding ~1e-10)."""
 
 
