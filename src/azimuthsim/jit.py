@@ -43,6 +43,10 @@ def _prefer_512_bit_vectors() -> None:
 
 _prefer_512_bit_vectors()
 
+import hashlib  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numba  # noqa: E402
 from numba.extending import register_jitable  # noqa: E402
 
 
@@ -61,3 +65,65 @@ def jitable_inline(fn: F) -> F:
     those.
     """
     return register_jitable(inline="always")(fn)
+
+
+_PACKAGE_DIR = Path(__file__).resolve().parent
+
+
+def source_digest(package_dir: Path = _PACKAGE_DIR) -> str:
+    """sha256 of every ``.py`` file of the package (relative path and bytes, in path order):
+    what a compiled kernel may have compiled in through ``@jitable`` calls."""
+    h = hashlib.sha256()
+    for path in sorted(package_dir.rglob("*.py")):
+        if "__pycache__" in path.parts:
+            continue
+        h.update(path.relative_to(package_dir).as_posix().encode())
+        h.update(b"\0")
+        h.update(path.read_bytes())
+        h.update(b"\0")
+    return h.hexdigest()
+
+
+_DIGEST: str | None = None
+
+
+def package_source_digest() -> str:
+    """:func:`source_digest` of the installed package, computed once per process."""
+    global _DIGEST
+    if _DIGEST is None:
+        _DIGEST = source_digest()
+    return _DIGEST
+
+
+def invalidate_if_sources_changed(dispatcher: Any, digest: str) -> bool:
+    """Empty ``dispatcher``'s on-disk cache index unless it was written for ``digest``.
+
+    numba keys a cached kernel by its own function's bytecode and its file's timestamp only:
+    after an edit of an element function in another module (pump.py, vessel.py, ...) it would
+    load machine code with the old physics. A stamp file next to the index records the source
+    digest the cache belongs to; on a mismatch the index is flushed, so the next call compiles
+    afresh and caches again. Returns True when it flushed. A cache directory that cannot be
+    written leaves numba's own behaviour (it then does not cache either).
+    """
+    cache = getattr(dispatcher, "_cache", None)
+    if cache is None or not hasattr(cache, "flush"):
+        return False
+    try:
+        stamp = Path(cache.cache_path) / f"{dispatcher.py_func.__qualname__}.azimuthsim-source"
+        if stamp.is_file() and stamp.read_text("ascii") == digest:
+            return False
+        cache.flush()
+        stamp.parent.mkdir(parents=True, exist_ok=True)
+        stamp.write_text(digest, "ascii")
+    except OSError:
+        return False
+    return True
+
+
+def cached_kernel(fn: F, **options: Any) -> F:
+    """``numba.njit(cache=True, **options)(fn)``, its cache keyed by the package's source as
+    well (:func:`invalidate_if_sources_changed`): editing any function it compiles in rebuilds
+    it on the next call."""
+    dispatcher = numba.njit(cache=True, **options)(fn)
+    invalidate_if_sources_changed(dispatcher, package_source_digest())
+    return dispatcher  # type: ignore[no-any-return]

@@ -57,11 +57,10 @@ import numbers
 from dataclasses import dataclass, field, fields
 from typing import Any
 
-import numba
 import numpy as np
 
 from azimuthsim.errors import InputError, ParameterError, finite_number
-from azimuthsim.jit import jitable
+from azimuthsim.jit import cached_kernel, jitable
 from azimuthsim.params.schema import describe_range
 from azimuthsim.units import RAD_PER_DEG, Floats, deg
 
@@ -431,7 +430,7 @@ def _reference_rk4(y: Floats, r: Floats, w: Floats, z: Floats, vmax: float, rmax
     return y
 
 
-_reference_rk4_compiled = numba.njit(cache=True)(_reference_rk4)
+_reference_rk4_compiled = cached_kernel(_reference_rk4)
 """The same function compiled: called at every outer tick, it was a fifth of a DP run's time
 as numpy code on 9-vectors (docs/performance.md)."""
 

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
 from azimuthsim.dp.environment import environment_force
@@ -34,7 +33,7 @@ from azimuthsim.dp.thrusters import (
     thrust_from_speed,
 )
 from azimuthsim.dp.vessel import VesselConstants, rk4_vessel_step
-from azimuthsim.jit import jitable
+from azimuthsim.jit import cached_kernel, jitable
 from azimuthsim.slewing.azimuth_optimizer import shortest_rotation
 from azimuthsim.slewing.kernels import KERNEL_OPTIONS
 from azimuthsim.slewing.pd_controller import Gains
@@ -155,7 +154,7 @@ def fleet_slew_windows(
         out[i, 1] = hi
 
 
-fleet_slew_windows_compiled = numba.njit(cache=True, **KERNEL_OPTIONS)(fleet_slew_windows)
+fleet_slew_windows_compiled = cached_kernel(fleet_slew_windows, **KERNEL_OPTIONS)
 
 
 def dp_segment(
@@ -226,4 +225,4 @@ def dp_segment(
     return -1
 
 
-dp_segment_compiled = numba.njit(cache=True, **KERNEL_OPTIONS)(dp_segment)
+dp_segment_compiled = cached_kernel(dp_segment, **KERNEL_OPTIONS)

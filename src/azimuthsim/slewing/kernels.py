@@ -10,9 +10,10 @@ array bookkeeping:
 * :func:`advance_batch`: N independent thrusters advanced by one inner period (RK4 substeps,
   inputs held), a batch axis inside one kernel call.
 
-``cache=True`` writes the machine code to ``__pycache__``. numba checks only this file's
-timestamp for a cached kernel, not those of the modules it calls: after editing an element
-function, delete ``src/azimuthsim/slewing/__pycache__/kernels.*.nbi/.nbc`` (or touch this file).
+``jit.cached_kernel`` compiles with ``cache=True`` (machine code in ``__pycache__``) and keys the
+cache by the package's source as well: numba alone checks only this file's timestamp, not those
+of the modules it calls, so an edited element function would otherwise keep its old machine
+code.
 """
 
 from __future__ import annotations
@@ -20,9 +21,9 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import numba
 import numpy as np
 
+from azimuthsim.jit import cached_kernel
 from azimuthsim.slewing.pd_controller import Gains, swash_command
 from azimuthsim.slewing.plant import (
     PlantConstants,
@@ -44,7 +45,6 @@ assumptions: the divergence checks must still see NaN. The kernels' results ther
 from the readable path's in the last bits only (tests/test_kernels.py bounds it)."""
 
 
-@numba.njit(cache=True, **KERNEL_OPTIONS)  # type: ignore[untyped-decorator]
 def step_kernel(
     x0: np.ndarray, setpoint_rad: float, optimize: bool, gear_ratio: float,
     threshold_rad: float, near: Gains, far: Gains, swash_limit_rad: float,
@@ -115,7 +115,6 @@ _CHUNK = 64
 """Thrusters per block of the batch kernel: the block's state (4 x 64 doubles) stays in L1."""
 
 
-@numba.njit(cache=True, **KERNEL_OPTIONS)  # type: ignore[untyped-decorator]
 def advance_batch(
     states: np.ndarray, swash_command_rad: np.ndarray, load_torque_Nm: np.ndarray,
     displacement_m3_per_rad: np.ndarray, c: PlantConstants, period_s: float, substeps: int,
@@ -163,3 +162,7 @@ def advance_batch(
             out[i0 + j, 1] = p[j]
             out[i0 + j, 2] = w[j]
             out[i0 + j, 3] = th[j]
+
+
+step_kernel = cached_kernel(step_kernel, **KERNEL_OPTIONS)
+advance_batch = cached_kernel(advance_batch, **KERNEL_OPTIONS)

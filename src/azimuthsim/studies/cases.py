@@ -3,18 +3,20 @@ function a Dask worker runs for one case.
 
 The identity of a case is the sha256 of the canonical JSON of its fully resolved inputs (the
 whole slewing parameter set or DP scenario after every override, the thruster model, the
-allocator, ...) together with the package version and :data:`STUDY_REVISION`:
+allocator, ...) together with the package version, the digest of the package's source
+(:func:`azimuthsim.jit.package_source_digest`) and :data:`STUDY_REVISION`:
 
-    case_id = sha256(json.dumps({"azimuthsim": version, "study_revision": N, "model": model,
-                                 "inputs": inputs}, sort_keys=True, separators=(",", ":")))
+    case_id = sha256(json.dumps({"azimuthsim": version, "source": digest,
+                                 "study_revision": N, "model": model, "inputs": inputs},
+                                sort_keys=True, separators=(",", ":")))
 
 Dataclasses are written as their constructor fields (derived ``init=False`` fields such as a
 vessel's precomputed matrices are left out), floats by ``repr`` (shortest exact round trip),
 non-finite ones as the strings "inf", "-inf", "nan"; tuples as lists. Two spellings of the
 same inputs (a default given explicitly, a parameter set given by name or as a copy of its
-file) are one case; any change of an input, of the package version or of the metric
-definitions (bump STUDY_REVISION) is a new case. A change of the model's code without a new
-package version is not seen: give such results a new --out (docs/studies.md).
+file) are one case; any change of an input, of the package version, of any line of the
+package's source (a development install between versions included) or of the metric
+definitions (bump STUDY_REVISION) is a new case.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ import numpy as np
 
 from azimuthsim import __version__
 from azimuthsim.errors import AzimuthsimError
+from azimuthsim.jit import package_source_digest
 from azimuthsim.studies.spec import MODEL_PARAMS, SpecError, StudySpec
 
 STUDY_REVISION = 1
@@ -79,8 +82,9 @@ def canonical_json(o: Any) -> str:
 def case_id_of(model: str, inputs: Any) -> tuple[str, str]:
     """(case id, canonical JSON of the inputs) of a resolved case."""
     text = canonical_json(inputs)
-    keyed = canonical_json({"azimuthsim": __version__, "study_revision": STUDY_REVISION,
-                            "model": model, "inputs": json.loads(text)})
+    keyed = canonical_json({"azimuthsim": __version__, "source": package_source_digest(),
+                            "study_revision": STUDY_REVISION, "model": model,
+                            "inputs": json.loads(text)})
     return hashlib.sha256(keyed.encode("ascii")).hexdigest(), text
 
 
