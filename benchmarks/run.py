@@ -41,8 +41,10 @@ from azimuthsim.analysis.reference import simulate_reference
 from azimuthsim.cosim.scheduler import simulate_step
 from azimuthsim.params import load_params
 from azimuthsim.scenarios import paper
-from azimuthsim.slewing.kernels import advance_batch
 from azimuthsim.slewing.plant import plant_constants
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from batch_kernel import advance_batch, packed_simd_lines
 
 
 def best_time(fn: Callable[[], Any], repeats: int) -> float:
@@ -177,8 +179,10 @@ def main(argv: list[str] | None = None) -> int:
               f"{r['solve_ivp_ticks_per_s']:18.0f} {r['python_over_solve_ivp']:7.1f} "
               f"{r['compiled_ticks_per_s']:17.0f} {r['compiled_over_python']:7.1f} "
               f"{r['compiled_over_solve_ivp']:8.1f}")
+    simd = packed_simd_lines(load_params("fs3510-physical"))
     print(f"\n{'batch (advance_batch)':24s} {'N':>6s} {'substeps':>8s} "
-          f"{'thruster-substeps/s':>20s}")
+          f"{'thruster-substeps/s':>20s}   (packed SIMD lines in its assembly: {simd}"
+          f"{'' if simd else ', not vectorized on this CPU'})")
     for b in batch:
         print(f"{b['params']:24s} {b['n']:6d} {b['substeps']:8d} "
               f"{b['thruster_substeps_per_s']:20.3e}")
@@ -198,6 +202,7 @@ def main(argv: list[str] | None = None) -> int:
     io.write_json(args.out, {
         "azimuthsim": __version__, "python": sys.version.split()[0],
         "machine": platform.machine(), "quick": args.quick, "slewing": rows, "batch": batch,
+        "batch_packed_simd_lines": simd,
         "dp": dp, "allocation": alloc, "cli": cli,
     })
     print(f"wrote {args.out}")

@@ -1,4 +1,5 @@
-"""Smoke test: the benchmark script runs at tiny sizes (no timing is asserted)."""
+"""The benchmark script runs at tiny sizes (no timing is asserted), and the batch kernel it
+measures (benchmarks/batch_kernel.py) computes what the plant computes."""
 
 from __future__ import annotations
 
@@ -7,7 +8,18 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+import pytest
+
+from azimuthsim.params import SlewingParams
+from azimuthsim.slewing.plant import PlantState, plant_constants, rk4_advance
+
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from batch_kernel import advance_batch  # noqa: E402
+
+RTOL = 1e-9
+"""Fused multiply-adds and the polynomial tanh: the compiled batch differs in the last bits."""
 
 
 def test_benchmark_script_runs_quick(tmp_path: Path) -> None:
@@ -28,3 +40,34 @@ def test_benchmark_script_runs_quick(tmp_path: Path) -> None:
     assert [a["method"] for a in data["allocation"]] == ["pinv", "qp", "qp-slew"]
     assert all(a["median_us"] <= a["p99_us"] for a in data["allocation"])
     assert data["cli"]["help_s"] > 0 and data["cli"]["step_s"] > 0
+
+
+@pytest.mark.parametrize("n", [1, 7])
+def test_advance_batch_equals_single_advances(reference_params: SlewingParams, n: int) -> None:
+    c = plant_constants(reference_params)
+    rng = np.random.default_rng(n)
+    p_max = reference_params.circuit.pressure_limit_Pa
+    alpha_max = reference_params.pump.swash_limit_rad
+    states = np.column_stack([
+        rng.uniform(-alpha_max, alpha_max, n), rng.uniform(-1.2 * p_max, 1.2 * p_max, n),
+        rng.uniform(-300.0, 300.0, n), rng.uniform(-1e3, 1e3, n),
+    ])
+    states[0] = 0.0  # one thruster at rest
+    u = rng.uniform(-alpha_max, alpha_max, n)
+    tl = rng.uniform(-100.0, 100.0, n)
+    disp = np.array([reference_params.total_displacement_m3_per_rad(int(m))
+                     for m in rng.integers(0, reference_params.motor.motors_installed + 1, n)])
+    h, substeps = 0.01, reference_params.numerics.substeps
+    expected = np.array([rk4_advance(PlantState(*map(float, states[i])), float(u[i]),
+                                     float(tl[i]), float(disp[i]), c, h, substeps)
+                         for i in range(n)])
+    out = np.empty_like(states)
+    advance_batch(states, u, tl, disp, c, h, substeps, out)
+    scale = np.max(np.abs(expected), axis=0)
+    np.testing.assert_allclose(out, expected, rtol=RTOL, atol=0.0)
+    # N copies of one thruster give N equal rows, equal to the single advance; in place works
+    copies = np.tile(states[-1], (n, 1))
+    advance_batch(copies, np.full(n, u[-1]), np.full(n, tl[-1]), np.full(n, disp[-1]), c, h,
+                  substeps, copies)
+    assert np.all(copies == copies[0])
+    np.testing.assert_allclose(copies[0], expected[-1], rtol=RTOL, atol=RTOL * scale.max())

@@ -23,8 +23,6 @@ from azimuthsim.errors import DivergenceError, InputError
 from azimuthsim.params import SlewingParams
 from azimuthsim.scenarios import paper
 from azimuthsim.slewing.azimuth_optimizer import TWO_PI, ieee_remainder
-from azimuthsim.slewing.kernels import advance_batch
-from azimuthsim.slewing.plant import PlantState, plant_constants, rk4_advance
 
 RTOL = 1e-9
 WithSection = Callable[..., SlewingParams]
@@ -89,37 +87,6 @@ def test_unknown_engine_is_an_input_error(paper_params: SlewingParams) -> None:
     s = paper.step_scenario(90.0, True, duration_s=1.0)
     with pytest.raises(InputError, match="engine"):
         simulate_step(paper_params, s, engine="fortran")
-
-
-@pytest.mark.parametrize("n", [1, 7])
-def test_advance_batch_equals_single_advances(reference_params: SlewingParams, n: int) -> None:
-    c = plant_constants(reference_params)
-    rng = np.random.default_rng(n)
-    p_max = reference_params.circuit.pressure_limit_Pa
-    alpha_max = reference_params.pump.swash_limit_rad
-    states = np.column_stack([
-        rng.uniform(-alpha_max, alpha_max, n), rng.uniform(-1.2 * p_max, 1.2 * p_max, n),
-        rng.uniform(-300.0, 300.0, n), rng.uniform(-1e3, 1e3, n),
-    ])
-    states[0] = 0.0  # one thruster at rest
-    u = rng.uniform(-alpha_max, alpha_max, n)
-    tl = rng.uniform(-100.0, 100.0, n)
-    disp = np.array([reference_params.total_displacement_m3_per_rad(int(m))
-                     for m in rng.integers(0, reference_params.motor.motors_installed + 1, n)])
-    h, substeps = 0.01, reference_params.numerics.substeps
-    expected = np.array([rk4_advance(PlantState(*map(float, states[i])), float(u[i]),
-                                     float(tl[i]), float(disp[i]), c, h, substeps)
-                         for i in range(n)])
-    out = np.empty_like(states)
-    advance_batch(states, u, tl, disp, c, h, substeps, out)
-    scale = np.max(np.abs(expected), axis=0)
-    np.testing.assert_allclose(out, expected, rtol=RTOL, atol=0.0)
-    # N copies of one thruster give N equal rows, equal to the single advance; in place works
-    copies = np.tile(states[-1], (n, 1))
-    advance_batch(copies, np.full(n, u[-1]), np.full(n, tl[-1]), np.full(n, disp[-1]), c, h,
-                  substeps, copies)
-    assert np.all(copies == copies[0])
-    np.testing.assert_allclose(copies[0], expected[-1], rtol=RTOL, atol=RTOL * scale.max())
 
 
 def test_compiled_ieee_remainder_equals_math_remainder() -> None:

@@ -6,11 +6,12 @@ Python function; numba-compiled kernels (slewing.kernels, dp.kernels) that call 
 very same source. There is no second copy of an equation anywhere.
 
 Vector width: on CPUs with AVX-512, LLVM's tuning for them ("+prefer-256-bit") keeps vectorized
-loops at 256 bits to spare the clock drop of 512-bit arithmetic. For the batch kernel
-(slewing.kernels.advance_batch) 512 bits are faster nonetheless (docs/performance.md: 60 against
-36 million thruster-substeps/s on this project's 2-core Xeon), so this module turns that
-preference off before numba builds its target machine, unless the user chose the CPU or its
-features (NUMBA_CPU_NAME / NUMBA_CPU_FEATURES) or set AZIMUTHSIM_PREFER_256_BIT=1.
+loops at 256 bits to spare the clock drop of 512-bit arithmetic. For the batch kernel of
+``benchmarks/batch_kernel.py`` 512 bits are faster nonetheless (docs/performance.md: 61 against
+36 million thruster-substeps/s on an AVX-512 Xeon). That preference is the user's to change, not
+this package's: only with ``AZIMUTHSIM_PREFER_512_BIT=1`` in the environment (and neither
+NUMBA_CPU_NAME nor NUMBA_CPU_FEATURES chosen) does importing azimuthsim switch it off, before
+numba builds its target machine. Nothing else about numba's configuration is touched.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 
 def _prefer_512_bit_vectors() -> None:
-    if (os.environ.get("AZIMUTHSIM_PREFER_256_BIT") == "1" or "NUMBA_CPU_NAME" in os.environ
+    if (os.environ.get("AZIMUTHSIM_PREFER_512_BIT") != "1" or "NUMBA_CPU_NAME" in os.environ
             or "NUMBA_CPU_FEATURES" in os.environ):
         return
     import llvmlite.binding as llvm
@@ -58,7 +59,7 @@ def jitable(fn: F) -> F:
 def jitable_inline(fn: F) -> F:
     """:func:`jitable`, and inlined into its callers already in numba's IR.
 
-    For the functions a batch loop calls whose bodies LLVM's inliner finds too large
+    For the functions a tick loop calls whose bodies LLVM's inliner finds too large
     (plant.derivatives, plant.rk4_substep, plant.flows, motors.friction_torque with its tanh): a
     call left in a loop body keeps LLVM from vectorizing the loop across thrusters. IR inlining
     costs compile time (seconds per kernel, once: the kernels are cached), so it is kept to

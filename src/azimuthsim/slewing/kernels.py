@@ -6,9 +6,10 @@ slewing_system): numba compiles that very source. The kernels only hold the loop
 array bookkeeping:
 
 * :func:`step_kernel`: the two-rate loop of ``cosim.scheduler.simulate`` for one thruster and a
-  constant setpoint, in the same tick order (docs/architecture.md), filling preallocated arrays;
-* :func:`advance_batch`: N independent thrusters advanced by one inner period (RK4 substeps,
-  inputs held), a batch axis inside one kernel call.
+  constant setpoint, in the same tick order (docs/architecture.md), filling preallocated arrays.
+
+(The batch kernel of N independent thrusters, which nothing in the package calls, lives in
+``benchmarks/batch_kernel.py``.)
 
 ``jit.cached_kernel`` compiles with ``cache=True`` (machine code in ``__pycache__``) and keys the
 cache by the package's source as well: numba alone checks only this file's timestamp, not those
@@ -30,7 +31,6 @@ from azimuthsim.slewing.plant import (
     PlantState,
     flows,
     rk4_advance,
-    rk4_substep,
 )
 from azimuthsim.slewing.slewing_system import OuterCommand, outer_command
 
@@ -111,58 +111,4 @@ def step_kernel(
     return n_ticks
 
 
-_CHUNK = 64
-"""Thrusters per block of the batch kernel: the block's state (4 x 64 doubles) stays in L1."""
-
-
-def advance_batch(
-    states: np.ndarray, swash_command_rad: np.ndarray, load_torque_Nm: np.ndarray,
-    displacement_m3_per_rad: np.ndarray, c: PlantConstants, period_s: float, substeps: int,
-    out: np.ndarray,
-) -> None:
-    """Advance N thrusters (``states`` of shape (N, 4)) by one inner period into ``out``.
-
-    Each row is ``plant.rk4_advance`` of that thruster with its own held swash command, load
-    torque and displacement; ``out`` may be ``states`` itself (in-place update).
-
-    Layout for SIMD: thrusters are taken in blocks of ``_CHUNK``; a block's states are copied
-    into four contiguous vectors, and the substep loop runs outside the loop over the block, so
-    that the innermost loop (``plant.rk4_substep`` of one thruster) has no dependence between
-    iterations and LLVM vectorizes it across thrusters. ``error_model="numpy"`` drops the
-    zero-division checks (a branch with an exception in every division) that would keep the loop
-    scalar; a division by zero gives inf/NaN, which the callers' divergence checks catch. The
-    arithmetic per thruster is that of ``rk4_advance`` (the same ``rk4_substep``), with fused
-    multiply-adds (``KERNEL_OPTIONS``) and ``mathfn.tanh_poly`` for tanh.
-    """
-    n = states.shape[0]
-    h = period_s / substeps
-    a = np.empty(_CHUNK)
-    p = np.empty(_CHUNK)
-    w = np.empty(_CHUNK)
-    th = np.empty(_CHUNK)
-    u = np.empty(_CHUNK)
-    tl = np.empty(_CHUNK)
-    d = np.empty(_CHUNK)
-    for i0 in range(0, n, _CHUNK):
-        m = min(_CHUNK, n - i0)
-        for j in range(m):
-            a[j] = states[i0 + j, 0]
-            p[j] = states[i0 + j, 1]
-            w[j] = states[i0 + j, 2]
-            th[j] = states[i0 + j, 3]
-            u[j] = swash_command_rad[i0 + j]
-            tl[j] = load_torque_Nm[i0 + j]
-            d[j] = displacement_m3_per_rad[i0 + j]
-        for _ in range(substeps):
-            for j in range(m):
-                a[j], p[j], w[j], th[j] = rk4_substep(a[j], p[j], w[j], th[j], u[j], tl[j], d[j],
-                                                      c, h)
-        for j in range(m):
-            out[i0 + j, 0] = a[j]
-            out[i0 + j, 1] = p[j]
-            out[i0 + j, 2] = w[j]
-            out[i0 + j, 3] = th[j]
-
-
 step_kernel = cached_kernel(step_kernel, **KERNEL_OPTIONS)
-advance_batch = cached_kernel(advance_batch, **KERNEL_OPTIONS)
