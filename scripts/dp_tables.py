@@ -16,9 +16,9 @@ from pathlib import Path
 
 from azimuthsim import io
 from azimuthsim.dp.metrics import dp_metrics, thrust_inside_sectors
-from azimuthsim.dp.report import COMPARE_CONFIGS
 from azimuthsim.dp.scenario import SCENARIO_NAMES, load_scenario
 from azimuthsim.dp.simulator import simulate_dp
+from azimuthsim.reports.dp import COMPARE_CONFIGS
 
 SETS = ("fs3510-realistic", "fs3510-paper")
 COLUMNS = (("rms_position_error_m", "RMS (m)", ".3f"), ("max_position_error_m", "max (m)", ".2f"),

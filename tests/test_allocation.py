@@ -32,6 +32,7 @@ from azimuthsim.dp.allocation import (
     make_allocator,
 )
 from azimuthsim.dp.allocation.base import TINY_THRUST_FRACTION, make_geometry, wrap_to_pi
+from azimuthsim.dp.allocation.osqp_adapter import Solution
 from azimuthsim.dp.allocation.qp import DEFAULT_SLACK_WEIGHT
 from azimuthsim.dp.allocation.qp_slew import wedge_for
 from azimuthsim.dp.layout import ThrusterSpec, allowed, generalized_force, in_sector
@@ -456,27 +457,26 @@ def test_unconstrained_qp_takes_the_short_way_round() -> None:
 # --- fallback and inputs ---------------------------------------------------------------------
 
 class _BrokenSolver:
-    """Stands in for OSQP: raises, returns NaN, or stops at the iteration limit with junk."""
+    """Stands in for the OSQP adapter: raises, returns NaN, or stops at the iteration limit with
+    junk."""
 
     def __init__(self, mode: str, m: int = 8, rows: int = 100) -> None:
         self.mode, self.m, self.rows = mode, m, rows
 
-    def update(self, **_: Any) -> None:
+    def update(self, *_: Any) -> None:
         if self.mode == "raise":
             raise ValueError("boom")
 
-    def update_settings(self, **_: Any) -> None:
+    def set_max_iter(self, _: int) -> None:
         pass
 
-    def solve(self, **_: Any) -> Any:
-        from types import SimpleNamespace
+    def solve(self) -> Solution:
         rng = np.random.default_rng(0)
         if self.mode == "nan":
             x, y, status_val = np.full(self.m, np.nan), np.full(self.rows, np.nan), 1
         else:  # an unconverged iterate, far off
             x, y, status_val = rng.normal(0.0, 3.0, self.m), np.zeros(self.rows), 7
-        return SimpleNamespace(x=x, y=y, info=SimpleNamespace(status="broken",
-                                                              status_val=status_val, iter=4000))
+        return Solution(x, y, status_val, "broken", 4000)
 
     def warm_start(self, **_: Any) -> None:
         pass

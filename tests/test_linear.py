@@ -12,10 +12,11 @@ import numpy as np
 import pytest
 
 from azimuthsim.analysis import linear
-from azimuthsim.analysis.numerics import hydraulic_natural_frequency_rad_per_s, jacobian
 from azimuthsim.cosim.scheduler import StepScenario, simulate_step
 from azimuthsim.errors import InputError
 from azimuthsim.params import SlewingParams, load_params
+from azimuthsim.reports.linear import LinearReport, linear_report
+from azimuthsim.slewing.stability import hydraulic_natural_frequency_rad_per_s, jacobian
 
 SETS = ("fs3510-paper", "fs3510-physical")
 
@@ -36,9 +37,9 @@ def params(request: pytest.FixtureRequest) -> SlewingParams:
 
 
 @pytest.fixture(scope="module")
-def reports(tmp_path_factory: pytest.TempPathFactory) -> dict[str, linear.LinearReport]:
+def reports(tmp_path_factory: pytest.TempPathFactory) -> dict[str, LinearReport]:
     return {
-        name: linear.linear_report(load_params(name), tmp_path_factory.mktemp(name), step_deg=1.0)
+        name: linear_report(load_params(name), tmp_path_factory.mktemp(name), step_deg=1.0)
         for name in SETS
     }
 
@@ -122,7 +123,7 @@ def test_healthy_motor_count(params: SlewingParams) -> None:
         linear.poles(params, healthy_motors=0)
 
 
-def test_linear_matches_nonlinear_without_coulomb(reports: dict[str, linear.LinearReport]) -> None:
+def test_linear_matches_nonlinear_without_coulomb(reports: dict[str, LinearReport]) -> None:
     for name, r in reports.items():
         assert not r.limits_reached, name
         assert r.limits.peak_pressure_Pa < 0.5 * r.limits.pressure_limit_Pa
@@ -160,7 +161,7 @@ def test_negative_step_is_symmetric() -> None:
     np.testing.assert_allclose(lin, -lin_pos, rtol=0, atol=1e-15)
 
 
-def test_files_written(reports: dict[str, linear.LinearReport]) -> None:
+def test_files_written(reports: dict[str, LinearReport]) -> None:
     for r in reports.values():
         for path in (r.bode_png, r.comparison_png):
             assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -179,7 +180,7 @@ def test_files_written(reports: dict[str, linear.LinearReport]) -> None:
             "bode.png", "linear_vs_nonlinear.csv", "linear_vs_nonlinear.png"]  # no temp files
 
 
-def test_report_text(reports: dict[str, linear.LinearReport]) -> None:
+def test_report_text(reports: dict[str, LinearReport]) -> None:
     for name, r in reports.items():
         text = r.to_text()
         assert name in text
@@ -194,4 +195,4 @@ def test_rejects_bad_steps(tmp_path: Path) -> None:
     p = load_params("fs3510-paper")
     for bad in (0.0, math.nan, 120.0):
         with pytest.raises(InputError):
-            linear.linear_report(p, tmp_path, step_deg=bad)
+            linear_report(p, tmp_path, step_deg=bad)

@@ -14,7 +14,6 @@ import math
 import numpy as np
 import pytest
 
-from azimuthsim.analysis import numerics
 from azimuthsim.analysis.metrics import signed_peak
 from azimuthsim.analysis.reference import (
     ReferenceStats,
@@ -24,6 +23,7 @@ from azimuthsim.analysis.reference import (
 from azimuthsim.cosim.scheduler import SlewingRun, simulate_step
 from azimuthsim.params import SlewingParams
 from azimuthsim.scenarios.paper import step_scenario
+from azimuthsim.slewing import stability as numerics
 
 INNER_PERIOD_S = 0.01  # the paper's inner period (Section 4.3)
 AZIMUTH_TOLERANCE_DEG = 0.05  # the acceptance check

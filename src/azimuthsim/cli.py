@@ -139,7 +139,7 @@ def paper(
     """Run every scenario of the paper's Fig. 5 and Fig. 6 and compare with its numbers."""
     make_out_dir(out)
     from azimuthsim.params import load_params
-    from azimuthsim.scenarios.report import paper_report
+    from azimuthsim.reports.paper import paper_report
 
     p = load_params(params)
     with progress_bar(11, "paper scenarios") as prog:
@@ -173,7 +173,7 @@ def constraints(
     check_out_file(out, ".csv")
     from azimuthsim.analysis.constraints import DEFAULT_TURNS_DEG, slew_constraints
     from azimuthsim.params import load_params
-    from azimuthsim.scenarios.report import constraints_outputs
+    from azimuthsim.reports.paper import constraints_outputs
 
     p = load_params(params)
     with progress_bar(len(DEFAULT_TURNS_DEG), "turns") as prog:
@@ -202,8 +202,8 @@ def linear(
     if step_deg == 0:
         fail("--step-deg must not be zero")
     make_out_dir(out)
-    from azimuthsim.analysis.linear import linear_report
     from azimuthsim.params import load_params
+    from azimuthsim.reports.linear import linear_report
 
     report = linear_report(load_params(params), out, step_deg=step_deg)
     typer.echo(report.to_text())
@@ -295,9 +295,9 @@ def dp(
 
         load_params(slewing_params)  # refused before anything runs
     from azimuthsim.dp.metrics import dp_metrics
-    from azimuthsim.dp.report import run_outputs
     from azimuthsim.dp.scenario import load_scenario
     from azimuthsim.dp.simulator import simulate_dp
+    from azimuthsim.reports.dp import run_outputs
 
     sc = load_scenario(scenario)
     total = duration_s if duration_s is not None else sc.duration_s
@@ -331,8 +331,8 @@ def dp_compare(
         from azimuthsim.params import load_params
 
         load_params(slewing_params)  # refused before anything runs
-    from azimuthsim.dp.report import COMPARE_CONFIGS, compare_runs, comparison_outputs
     from azimuthsim.dp.scenario import load_scenario
+    from azimuthsim.reports.dp import COMPARE_CONFIGS, compare_runs, comparison_outputs
 
     sc = load_scenario(scenario)
     total = (duration_s if duration_s is not None else sc.duration_s) * len(COMPARE_CONFIGS)

@@ -3,7 +3,9 @@ directory checks and the progress bar. Kept free of heavy imports so ``--help`` 
 
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 from collections.abc import Callable
 from functools import wraps
 from pathlib import Path
@@ -35,18 +37,50 @@ def fail(message: str) -> None:
     raise typer.Exit(code=2)
 
 
+_interrupted = threading.Event()
+
+
+def _on_sigint(signum: int, frame: Any) -> None:
+    """SIGINT: remember it, then raise KeyboardInterrupt as Python's own handler does. The
+    exception can be swallowed where it lands (inside a ctypes callback of numba's compiler, it
+    is printed as "Exception ignored" and the compile goes on), the flag cannot:
+    :func:`raise_if_interrupted` raises it again at the next progress update and before any
+    output is written."""
+    del signum, frame
+    _interrupted.set()
+    raise KeyboardInterrupt
+
+
+def raise_if_interrupted() -> None:
+    if _interrupted.is_set():
+        raise KeyboardInterrupt
+
+
+def _interrupted_exit() -> None:
+    typer.echo("azimuthsim: interrupted", err=True)
+    raise typer.Exit(code=130)
+
+
 def user_errors(func: F) -> F:
-    """Turn the package's user errors into one line + exit 2, never a traceback."""
+    """Turn the package's user errors into one line + exit 2, never a traceback; Ctrl-C into
+    one line + exit 130, also where a library swallowed the KeyboardInterrupt."""
 
     @wraps(func)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
+        main = threading.current_thread() is threading.main_thread()
+        previous = signal.signal(signal.SIGINT, _on_sigint) if main else None
         try:
-            return func(*args, **kwargs)
+            result = func(*args, **kwargs)
+            raise_if_interrupted()
+            return result
         except AzimuthsimError as exc:
             fail(str(exc))
         except KeyboardInterrupt:
-            typer.echo("azimuthsim: interrupted", err=True)
-            raise typer.Exit(code=130) from None
+            _interrupted_exit()
+        finally:
+            if main:
+                signal.signal(signal.SIGINT, previous)
+            _interrupted.clear()
 
     return wrapper  # type: ignore[return-value]
 
@@ -67,6 +101,7 @@ def check_out_file(out: Path, suffix: str) -> None:
 
 
 def make_out_dir(out: Path) -> None:
+    raise_if_interrupted()  # nothing is written after a Ctrl-C
     if out.exists() and not out.is_dir():
         fail(f"--out {out} exists and is not a directory")
     try:
@@ -78,7 +113,12 @@ def make_out_dir(out: Path) -> None:
 def progress_bar(total: int, label: str) -> Any:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    prog = Progress(TextColumn(label), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+    class _Progress(Progress):
+        def update(self, *args: Any, **kwargs: Any) -> None:
+            raise_if_interrupted()  # stops a long run at its next progress report
+            super().update(*args, **kwargs)
+
+    prog = _Progress(TextColumn(label), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                     TextColumn("{task.description}"), transient=True,
                     disable=not sys.stderr.isatty())
     return prog

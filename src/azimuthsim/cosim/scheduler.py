@@ -36,6 +36,7 @@ from azimuthsim.slewing.slewing_system import (
     outer_update,
     swash_limit,
 )
+from azimuthsim.slewing.stability import rk4_stability_report
 from azimuthsim.timing import NS_PER_S, Clock
 
 Setpoint = Callable[[float], float]
@@ -257,8 +258,6 @@ def simulate(p: SlewingParams, s: StepScenario, setpoint: Setpoint,
 
 def diagnose(p: SlewingParams, x: PlantState, t_s: float, period_s: float) -> str:
     """A one-line diagnosis of a diverging run, with the stability margin of the integrator."""
-    from azimuthsim.analysis.numerics import rk4_stability_report
-
     report = rk4_stability_report(p, period_s)
     return (
         f"simulation diverged at t = {t_s:g} s (state {tuple(float(v) for v in x)}); "

@@ -119,23 +119,11 @@ def _num(t: dict[str, Any], key: str, where: str, default: float | None = None, 
     return v
 
 
-def scenario_from_dict(data: dict[str, Any], source: str) -> DPScenario:
-    unknown = sorted(set(data) - TOP_KEYS)
-    if unknown:
-        raise ParameterError(f"{source}: unknown key '{unknown[0]}' (allowed: "
-                             f"{', '.join(sorted(TOP_KEYS))})")
+def _timing(data: dict[str, Any], source: str) -> tuple[float, float, float, float]:
+    """(duration, outer, inner, vessel period) in s, checked against each other."""
     timing = _table(data, "timing", {"outer_period_s", "inner_period_s", "vessel_period_s"},
                     source)
-    vessel_t = _table(data, "vessel", {"model", "initial_north_m", "initial_east_m",
-                                       "initial_heading_deg"}, source)
-    thr_t = _table(data, "thrusters", {"layout", "thruster"}, source)
-    sp_t = _table(data, "setpoint", {"north_m", "east_m", "heading_deg", "change"}, source)
-    noise_t = _table(data, "noise", {"position_std_m", "heading_std_deg"}, source)
-
     duration = _num(data, "duration_s", source, positive=True)
-    seed = data.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ParameterError(f"{source}: seed must be a non-negative integer, got {seed!r}")
     outer = _num(timing, "outer_period_s", source, 1.0, positive=True)
     inner = _num(timing, "inner_period_s", source, 0.01, positive=True)
     vessel_period = _num(timing, "vessel_period_s", source, 0.1, positive=True)
@@ -149,27 +137,25 @@ def scenario_from_dict(data: dict[str, Any], source: str) -> DPScenario:
     if vessel_period > 0.1 + 1e-12:
         raise ParameterError(f"{source}: vessel period {vessel_period:g} s is out of range: "
                              "the vessel runs at 10 Hz or faster (<= 0.1 s)")
+    return duration, outer, inner, vessel_period
 
-    model = vessel_t.get("model", "hysy286")
-    if not isinstance(model, str):
-        raise ParameterError(f"{source}: vessel.model must be a string")
-    vessel = load_vessel(model)
-    initial = (_num(vessel_t, "initial_north_m", source, 0.0),
-               _num(vessel_t, "initial_east_m", source, 0.0),
-               math.radians(_num(vessel_t, "initial_heading_deg", source, 0.0)))
 
+def _thruster_specs(data: dict[str, Any], source: str) -> tuple[ThrusterSpec, ...]:
+    thr_t = _table(data, "thrusters", {"layout", "thruster"}, source)
     if "thruster" in thr_t:
         if "layout" in thr_t:
             raise ParameterError(f"{source}: give either thrusters.layout or "
                                  "[[thrusters.thruster]], not both")
-        specs = layout_from_list(thr_t["thruster"], source)
-    else:
-        layout = thr_t.get("layout", "hysy286")
-        if not isinstance(layout, str):
-            raise ParameterError(f"{source}: thrusters.layout must be a string")
-        specs = load_layout(layout)
-    check_inside_hull(specs, vessel.length_m, vessel.beam_m)
+        return tuple(layout_from_list(thr_t["thruster"], source))
+    layout = thr_t.get("layout", "hysy286")
+    if not isinstance(layout, str):
+        raise ParameterError(f"{source}: thrusters.layout must be a string")
+    return tuple(load_layout(layout))
 
+
+def _setpoints(data: dict[str, Any], source: str,
+               initial: tuple[float, float, float]) -> tuple[SetpointChange, ...]:
+    sp_t = _table(data, "setpoint", {"north_m", "east_m", "heading_deg", "change"}, source)
     first = SetpointChange(0.0, _num(sp_t, "north_m", source, initial[0]),
                            _num(sp_t, "east_m", source, initial[1]),
                            math.radians(_num(sp_t, "heading_deg", source,
@@ -192,6 +178,63 @@ def scenario_from_dict(data: dict[str, Any], source: str) -> DPScenario:
             math.radians(_num(c, "heading_deg", where, math.degrees(prev.heading_rad)))))
         if changes[-1].time_s < prev.time_s:
             raise ParameterError(f"{where}: setpoint changes must be in time order")
+    return tuple(changes)
+
+
+def _fault(f: Any, where: str, names: dict[str, ThrusterSpec]) -> Fault:
+    if not isinstance(f, dict):
+        raise ParameterError(f"{where}: must be a table")
+    bad = sorted(set(f) - {"time_s", "thruster", "kind", "motors"})
+    if bad:
+        raise ParameterError(f"{where}: unknown key '{bad[0]}'")
+    name, kind = f.get("thruster"), f.get("kind")
+    if name not in names:
+        raise ParameterError(f"{where}: unknown thruster {name!r} (layout has "
+                             f"{', '.join(names)})")
+    if kind not in ("motors-lost", "thruster-lost"):
+        raise ParameterError(f"{where}: kind must be 'motors-lost' or 'thruster-lost'")
+    motors = f.get("motors", 0)
+    if kind == "motors-lost":
+        spec = names[name]
+        if spec.kind != "azimuth" or not spec.hydraulic:
+            raise ParameterError(f"{where}: motors-lost needs a hydraulic azimuth thruster")
+        if isinstance(motors, bool) or not isinstance(motors, int) or motors < 1:
+            raise ParameterError(f"{where}: motors must be a positive integer")
+    return Fault(_num(f, "time_s", where, non_negative=True), str(name), str(kind), int(motors))
+
+
+def _faults(data: dict[str, Any], source: str,
+            specs: tuple[ThrusterSpec, ...]) -> tuple[Fault, ...]:
+    raw_faults = data.get("fault", [])
+    if not isinstance(raw_faults, list):
+        raise ParameterError(f"{source}: fault must be a list of [[fault]] tables")
+    names = {s.name: s for s in specs}
+    return tuple(_fault(f, f"{source} fault #{i + 1}", names) for i, f in enumerate(raw_faults))
+
+
+def scenario_from_dict(data: dict[str, Any], source: str) -> DPScenario:
+    unknown = sorted(set(data) - TOP_KEYS)
+    if unknown:
+        raise ParameterError(f"{source}: unknown key '{unknown[0]}' (allowed: "
+                             f"{', '.join(sorted(TOP_KEYS))})")
+    vessel_t = _table(data, "vessel", {"model", "initial_north_m", "initial_east_m",
+                                       "initial_heading_deg"}, source)
+    noise_t = _table(data, "noise", {"position_std_m", "heading_std_deg"}, source)
+    duration, outer, inner, vessel_period = _timing(data, source)
+    seed = data.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ParameterError(f"{source}: seed must be a non-negative integer, got {seed!r}")
+
+    model = vessel_t.get("model", "hysy286")
+    if not isinstance(model, str):
+        raise ParameterError(f"{source}: vessel.model must be a string")
+    vessel = load_vessel(model)
+    initial = (_num(vessel_t, "initial_north_m", source, 0.0),
+               _num(vessel_t, "initial_east_m", source, 0.0),
+               math.radians(_num(vessel_t, "initial_heading_deg", source, 0.0)))
+    specs = _thruster_specs(data, source)
+    check_inside_hull(specs, vessel.length_m, vessel.beam_m)
+    changes = _setpoints(data, source, initial)
 
     env_t = data.get("environment", {})
     ctrl_t = data.get("controller", {})
@@ -199,34 +242,7 @@ def scenario_from_dict(data: dict[str, Any], source: str) -> DPScenario:
         raise ParameterError(f"{source}: [environment] and [controller] must be tables")
     environment = environment_from_table(env_t)
     controller = controller_from_table(ctrl_t)
-
-    faults = []
-    raw_faults = data.get("fault", [])
-    if not isinstance(raw_faults, list):
-        raise ParameterError(f"{source}: fault must be a list of [[fault]] tables")
-    names = {s.name: s for s in specs}
-    for i, f in enumerate(raw_faults):
-        where = f"{source} fault #{i + 1}"
-        if not isinstance(f, dict):
-            raise ParameterError(f"{where}: must be a table")
-        bad = sorted(set(f) - {"time_s", "thruster", "kind", "motors"})
-        if bad:
-            raise ParameterError(f"{where}: unknown key '{bad[0]}'")
-        name, kind = f.get("thruster"), f.get("kind")
-        if name not in names:
-            raise ParameterError(f"{where}: unknown thruster {name!r} (layout has "
-                                 f"{', '.join(names)})")
-        if kind not in ("motors-lost", "thruster-lost"):
-            raise ParameterError(f"{where}: kind must be 'motors-lost' or 'thruster-lost'")
-        motors = f.get("motors", 0)
-        if kind == "motors-lost":
-            spec = names[name]
-            if spec.kind != "azimuth" or not spec.hydraulic:
-                raise ParameterError(f"{where}: motors-lost needs a hydraulic azimuth thruster")
-            if isinstance(motors, bool) or not isinstance(motors, int) or motors < 1:
-                raise ParameterError(f"{where}: motors must be a positive integer")
-        faults.append(Fault(_num(f, "time_s", where, non_negative=True), str(name), str(kind),
-                            int(motors)))
+    faults = _faults(data, source, specs)
 
     desc = data.get("description", "")
     name = data.get("name", Path(source).stem)

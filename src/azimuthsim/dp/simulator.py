@@ -47,7 +47,7 @@ from azimuthsim.dp.kernels import (
     record_row,
 )
 from azimuthsim.dp.layout import active_sectors, in_sector
-from azimuthsim.dp.scenario import DPScenario
+from azimuthsim.dp.scenario import DPScenario, Fault
 from azimuthsim.dp.vessel import linear_damping, mass_matrix
 from azimuthsim.errors import DivergenceError, InputError
 from azimuthsim.slewing.azimuth_optimizer import shortest_rotation
@@ -88,6 +88,37 @@ def _first_tick_at(clock: Clock, t_s: float, eps_s: float) -> int:
     return k
 
 
+def _check_run_args(sc: DPScenario, thrusters: str, allocator: str, engine: str,
+                    duration_s: float | None, seed: int | None) -> tuple[float, int]:
+    """The run's options checked; (duration in s, seed of the environment)."""
+    if thrusters not in THRUSTER_MODES:
+        raise InputError(f"--thrusters must be one of {', '.join(THRUSTER_MODES)}, "
+                         f"got {thrusters!r}")
+    if allocator not in ALLOCATORS:
+        raise InputError(f"--allocator must be one of {', '.join(ALLOCATORS)}, got {allocator!r}")
+    if engine not in ENGINES:
+        raise InputError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+    duration = sc.duration_s if duration_s is None else duration_s
+    if not (isinstance(duration, int | float) and math.isfinite(duration) and duration > 0):
+        raise InputError(f"duration must be a finite positive number of seconds, got {duration!r}")
+    rng_seed = sc.seed if seed is None else seed
+    if isinstance(rng_seed, bool) or not isinstance(rng_seed, int) or rng_seed < 0:
+        raise InputError(f"seed must be a non-negative integer, got {rng_seed!r}")
+    return float(duration), rng_seed
+
+
+def _apply_faults_due(pending: list[Fault], t: float, fleet: thr.Fleet,
+                      names: tuple[str, ...]) -> None:
+    """Step 1 of the tick order: the faults due at t_k take effect (``pending`` in time order)."""
+    while pending and pending[0].time_s <= t + 1e-12:
+        f = pending.pop(0)
+        i = names.index(f.thruster)
+        if f.kind == "thruster-lost":
+            fleet.lose_thruster(i)
+        else:
+            fleet.lose_motors(i, f.motors)
+
+
 def simulate_dp(
     sc: DPScenario,
     *,
@@ -108,19 +139,7 @@ def simulate_dp(
     dp.kernels.dp_segment_compiled, "python" runs the same function as plain Python (the
     readable path; same answers to the last bits, some 100 times slower).
     """
-    if thrusters not in THRUSTER_MODES:
-        raise InputError(f"--thrusters must be one of {', '.join(THRUSTER_MODES)}, "
-                         f"got {thrusters!r}")
-    if allocator not in ALLOCATORS:
-        raise InputError(f"--allocator must be one of {', '.join(ALLOCATORS)}, got {allocator!r}")
-    if engine not in ENGINES:
-        raise InputError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
-    duration = sc.duration_s if duration_s is None else duration_s
-    if not (isinstance(duration, int | float) and math.isfinite(duration) and duration > 0):
-        raise InputError(f"duration must be a finite positive number of seconds, got {duration!r}")
-    rng_seed = sc.seed if seed is None else seed
-    if isinstance(rng_seed, bool) or not isinstance(rng_seed, int) or rng_seed < 0:
-        raise InputError(f"seed must be a non-negative integer, got {rng_seed!r}")
+    duration, rng_seed = _check_run_args(sc, thrusters, allocator, engine, duration_s, seed)
 
     clock = sc.clock
     n_ticks = clock.ticks_for(duration)
@@ -163,13 +182,7 @@ def simulate_dp(
     for idx, k in enumerate(ticks):
         t = clock.time_s(k)
         # 1. faults due at t_k
-        while pending and pending[0].time_s <= t + 1e-12:
-            f = pending.pop(0)
-            i = names.index(f.thruster)
-            if f.kind == "thruster-lost":
-                fleet.lose_thruster(i)
-            else:
-                fleet.lose_motors(i, f.motors)
+        _apply_faults_due(pending, t, fleet, names)
         sp = sc.setpoint_at(t)
         setpoint[:] = (sp.north_m, sp.east_m, sp.heading_rad)
         # 2. the row of t_k (before the outer update; the segments record the others)

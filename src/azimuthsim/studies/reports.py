@@ -22,7 +22,7 @@ import numpy as np
 from azimuthsim import io as aio
 from azimuthsim import units
 from azimuthsim.studies.cases import Case
-from azimuthsim.studies.runner import BisectionState
+from azimuthsim.studies.drivers import BisectionState
 from azimuthsim.studies.spec import StudySpec
 from azimuthsim.studies.store import CaseRecord
 

@@ -28,15 +28,16 @@ import warnings
 from collections import deque
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 from azimuthsim import __version__
 from azimuthsim import io as aio
 from azimuthsim.errors import InputError
 from azimuthsim.studies.cases import Case, Resolver, parameter_points, run_case
-from azimuthsim.studies.spec import Bisection, StudySpec
+from azimuthsim.studies.drivers import BisectionDriver, BisectionState, Driver, SweepDriver
+from azimuthsim.studies.spec import StudySpec
 from azimuthsim.studies.store import CaseRecord, CaseStore
 
 ProgressFn = Callable[[int, int, int], None]  # (done, failed, total)
@@ -50,109 +51,6 @@ class StudyError(InputError):
 
 
 # --------------------------------------------------------------------------- drivers
-
-
-class Driver(Protocol):
-    total: int
-
-    def initial(self) -> list[Case]: ...
-
-    def on_result(self, case: Case, rec: CaseRecord) -> list[Case]: ...
-
-    def cases(self) -> list[Case]: ...
-
-
-class SweepDriver:
-    """Every case at once."""
-
-    def __init__(self, cases: list[Case]) -> None:
-        unique: dict[str, Case] = {}
-        for c in cases:
-            unique.setdefault(c.case_id, c)
-        self._cases = list(unique.values())
-        self.total = len(self._cases)
-
-    def initial(self) -> list[Case]:
-        return list(self._cases)
-
-    def on_result(self, case: Case, rec: CaseRecord) -> list[Case]:
-        return []
-
-    def cases(self) -> list[Case]:
-        return list(self._cases)
-
-
-def probe_holds(b: Bisection, rec: CaseRecord) -> bool:
-    """A probe holds if the case ran and every limited metric is <= its limit (NaN fails)."""
-    if not rec.ok:
-        return False
-    for m, limit in b.limits:
-        v = rec.metrics.get(m, math.nan)
-        if not v <= limit:
-            return False
-    return True
-
-
-@dataclass
-class BisectionState:
-    point: dict[str, Any]
-    low: float  # held (assumed, or shown by a probe)
-    high: float  # not held (assumed, or shown by a probe)
-    probes: list[tuple[float, Case, CaseRecord | None, bool | None]] = field(default_factory=list)
-
-    @property
-    def limit(self) -> float:
-        """The largest value shown (or assumed, if no probe held) to hold."""
-        return self.low
-
-    @property
-    def errors(self) -> int:
-        return sum(1 for _, _, r, _ in self.probes if r is not None and not r.ok)
-
-
-class BisectionDriver:
-    """One bisection per parameter point: each probe halves the bracket [low, high]."""
-
-    def __init__(self, spec: StudySpec, resolver: Resolver, points: list[dict[str, Any]]) -> None:
-        assert spec.bisection is not None
-        self.b: Bisection = spec.bisection
-        self.resolver = resolver
-        self.states = [BisectionState(p, self.b.low, self.b.high) for p in points]
-        self.total = len(points) * self.b.steps
-        self._waiting: dict[str, list[int]] = {}
-
-    def _probe(self, i: int) -> Case:
-        s = self.states[i]
-        value = 0.5 * (s.low + s.high)
-        case = self.resolver.case({**s.point, self.b.parameter: value})
-        s.probes.append((value, case, None, None))
-        self._waiting.setdefault(case.case_id, []).append(i)
-        return case
-
-    def initial(self) -> list[Case]:
-        return [self._probe(i) for i in range(len(self.states))]
-
-    def on_result(self, case: Case, rec: CaseRecord) -> list[Case]:
-        new = []
-        for i in self._waiting.pop(case.case_id, []):
-            s = self.states[i]
-            value, c, _, _ = s.probes[-1]
-            held = probe_holds(self.b, rec)
-            s.probes[-1] = (value, c, rec, held)
-            if held:
-                s.low = value
-            else:
-                s.high = value
-            if len(s.probes) < self.b.steps:
-                new.append(self._probe(i))
-        return new
-
-    def cases(self) -> list[Case]:
-        out: dict[str, Case] = {}
-        for s in self.states:
-            for _, c, _, _ in s.probes:
-                out.setdefault(c.case_id, c)
-        return list(out.values())
 
 
 # --------------------------------------------------------------------------- the cluster
@@ -281,99 +179,124 @@ def _record(case: Case, result: dict[str, Any]) -> CaseRecord:
                       metrics=dict(result["metrics"]))
 
 
+class _Execution:
+    """The state of one :func:`execute`: the queue of cases to run, those in flight on the
+    cluster (by case id, with every case waiting for that id), and the records so far."""
+
+    def __init__(self, driver: Driver, store: CaseStore, cluster: Cluster, retry_failed: bool,
+                 progress: ProgressFn | None) -> None:
+        self.driver, self.store, self.cluster = driver, store, cluster
+        self.retry_failed, self.progress = retry_failed, progress
+        self.stats = RunStats()
+        self.t_first: float | None = None
+        self.records: dict[str, CaseRecord] = {}
+        self.queue: deque[Case] = deque(driver.initial())
+        self.waiting: dict[str, list[Case]] = {}
+        self.by_key: dict[str, str] = {}
+        self.ac: Any = None
+        self.done = self.failed = 0
+
+    def deliver(self, case: Case, rec: CaseRecord) -> None:
+        if rec.ok:
+            self.done += 1
+        else:
+            self.failed += 1
+        self.queue.extend(self.driver.on_result(case, rec))
+        if self.progress is not None:
+            self.progress(self.done, self.failed, self.driver.total)
+
+    def known(self, cid: str) -> CaseRecord | None:
+        """The record of a case computed before (this run, or in the store), if it counts."""
+        rec = self.records.get(cid)
+        if rec is not None:
+            return rec
+        rec = self.store.load(cid)
+        if rec is None or not (rec.ok or not self.retry_failed):
+            return None
+        self.records[cid] = rec
+        self.stats.cached += 1
+        return rec
+
+    def submit(self, case: Case) -> None:
+        cid = case.case_id
+        client = self.cluster.client()
+        if self.t_first is None:
+            self.t_first = time.perf_counter()
+        key = f"azimuthsim-case-{cid}"
+        fut = client.submit(run_case, case.task, key=key, pure=False, retries=0)
+        self.by_key[key] = cid
+        self.waiting[cid] = [case]
+        if self.ac is None:
+            self.ac = _distributed().as_completed([fut], loop=client.loop)
+        else:
+            self.ac.add(fut)
+
+    def drain_queue(self) -> None:
+        """Take every queued case from the records, or send it to the cluster."""
+        while self.queue:
+            case = self.queue.popleft()
+            cid = case.case_id
+            if cid in self.waiting:
+                self.waiting[cid].append(case)
+                continue
+            rec = self.known(cid)
+            if rec is not None:
+                self.deliver(case, rec)
+            else:
+                self.submit(case)
+
+    def collect_one(self) -> None:
+        """Wait for the next finished task, store its record, deliver it to its cases."""
+        from concurrent.futures import CancelledError
+
+        fut = next(self.ac)
+        cid = self.by_key[fut.key]
+        cases = self.waiting.pop(cid)
+        try:
+            result = fut.result()
+        except CancelledError:
+            raise StudyError("the Dask scheduler cancelled the study's tasks (connection "
+                             "lost?); the cases recorded so far are kept: run the same "
+                             "command again to resume") from None
+        except Exception as exc:  # KilledWorker, a task the cluster could not run, ...
+            result = {"status": "failed", "error": f"{type(exc).__name__}: {exc}",
+                      "metrics": {}, "wall_s": math.nan, "worker": ""}
+        fut.release()
+        rec = _record(cases[0], result)
+        self.store.save(rec)
+        self.records[cid] = rec
+        self.stats.computed += 1
+        self.stats.failed_now += 0 if rec.ok else 1
+        if math.isfinite(rec.wall_s):
+            self.stats.worker_s += rec.wall_s
+        for c in cases:
+            self.deliver(c, rec)
+
+
 def execute(driver: Driver, store: CaseStore, cluster: Cluster, *, retry_failed: bool = False,
             progress: ProgressFn | None = None) -> tuple[dict[str, CaseRecord], RunStats]:
     """Run a driver's cases (see the module docstring); the records of all its cases."""
-    from concurrent.futures import CancelledError
-
-    stats = RunStats()
     t_start = time.perf_counter()
-    t_first: float | None = None
-    records: dict[str, CaseRecord] = {}
-    fresh: set[str] = set()
-    queue: deque[Case] = deque(driver.initial())
-    waiting: dict[str, list[Case]] = {}
-    by_key: dict[str, str] = {}
-    ac: Any = None
-    done = failed = 0
-
-    def deliver(case: Case, rec: CaseRecord) -> None:
-        nonlocal done, failed
-        if rec.ok:
-            done += 1
-        else:
-            failed += 1
-        queue.extend(driver.on_result(case, rec))
-        if progress is not None:
-            progress(done, failed, driver.total)
-
+    run = _Execution(driver, store, cluster, retry_failed, progress)
+    stats = run.stats
     if progress is not None:
         progress(0, 0, driver.total)
     with quiet_dask():
         while True:
-            while queue:
-                case = queue.popleft()
-                cid = case.case_id
-                if cid in waiting:
-                    waiting[cid].append(case)
-                    continue
-                rec = records.get(cid)
-                if rec is None:
-                    rec = store.load(cid)
-                    if rec is not None and (rec.ok or not retry_failed):
-                        records[cid] = rec
-                        stats.cached += 1
-                    else:
-                        rec = None
-                if rec is not None:
-                    deliver(case, rec)
-                    continue
-                client = cluster.client()
-                if t_first is None:
-                    t_first = time.perf_counter()
-                key = f"azimuthsim-case-{cid}"
-                fut = client.submit(run_case, case.task, key=key, pure=False, retries=0)
-                by_key[key] = cid
-                waiting[cid] = [case]
-                if ac is None:
-                    ac = _distributed().as_completed([fut], loop=client.loop)
-                else:
-                    ac.add(fut)
-            if not waiting:
+            run.drain_queue()
+            if not run.waiting:
                 break
-            fut = next(ac)
-            cid = by_key[fut.key]
-            cases = waiting.pop(cid)
-            try:
-                result = fut.result()
-            except CancelledError:
-                raise StudyError("the Dask scheduler cancelled the study's tasks (connection "
-                                 "lost?); the cases recorded so far are kept: run the same "
-                                 "command again to resume") from None
-            except Exception as exc:  # KilledWorker, a task the cluster could not run, ...
-                result = {"status": "failed", "error": f"{type(exc).__name__}: {exc}",
-                          "metrics": {}, "wall_s": math.nan, "worker": ""}
-            fut.release()
-            rec = _record(cases[0], result)
-            store.save(rec)
-            records[cid] = rec
-            fresh.add(cid)
-            stats.computed += 1
-            stats.failed_now += 0 if rec.ok else 1
-            if math.isfinite(rec.wall_s):
-                stats.worker_s += rec.wall_s
-            for c in cases:
-                deliver(c, rec)
-        if t_first is not None:
-            stats.compute_wall_s = time.perf_counter() - t_first
+            run.collect_one()
+        if run.t_first is not None:
+            stats.compute_wall_s = time.perf_counter() - run.t_first
         stats.workers = cluster.n_workers()
     all_cases = driver.cases()
     stats.cases = len(all_cases)
-    stats.failed = sum(1 for c in all_cases if not records[c.case_id].ok)
+    stats.failed = sum(1 for c in all_cases if not run.records[c.case_id].ok)
     stats.cluster_start_s = cluster.start_s
     stats.wall_s = time.perf_counter() - t_start
     stats.scheduler = cluster.scheduler or ("local" if cluster.started else "none (all cached)")
-    return records, stats
+    return run.records, stats
 
 
 # --------------------------------------------------------------------------- a whole study

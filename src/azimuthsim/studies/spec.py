@@ -348,20 +348,8 @@ def _bisection(t: dict[str, Any], params: dict[str, Param], metrics: tuple[str, 
     return Bisection(str(name), low, high, steps, limits)
 
 
-def spec_from_dict(data: dict[str, Any], source: str, text: str = "") -> StudySpec:
-    """Validate a parsed spec (see the module docstring) into a :class:`StudySpec`."""
-    _unknown(data, TOP_KEYS, source, "")
-    base_t = dict(_table(data, "base", source))
-    model = base_t.pop("model", None)
-    if model not in MODEL_PARAMS:
-        raise SpecError(f"{source}: base.model = {model!r} is not allowed: give one of "
-                        f"{', '.join(MODEL_PARAMS)}")
-    params = {p.name: p for p in MODEL_PARAMS[model]}
-    metrics_all = MODEL_METRICS[model]
-
-    _unknown(base_t, list(params), source, "base.")
-    base = tuple((k, check_value(params[k], v, f"{source}: base.{k}")) for k, v in base_t.items())
-
+def _grid(data: dict[str, Any], params: dict[str, Any], source: str
+          ) -> list[tuple[str, tuple[Any, ...]]]:
     grid_t = _table(data, "grid", source)
     _unknown(grid_t, list(params), source, "grid.")
     grid = []
@@ -372,24 +360,18 @@ def spec_from_dict(data: dict[str, Any], source: str, text: str = "") -> StudySp
             raise SpecError(f"{source}: grid.{k} is empty: give at least one value")
         grid.append((k, tuple(check_value(params[k], v, f"{source}: grid.{k}[{i}]")
                               for i, v in enumerate(vals))))
+    return grid
 
-    random_t = data.get("random")
-    random = None
-    if random_t is not None:
-        if not isinstance(random_t, dict):
-            raise SpecError(f"{source}: [random] must be a table")
-        random = _random(random_t, params, source)
-    bis_t = data.get("bisection")
-    bisection = None
-    if bis_t is not None:
-        if not isinstance(bis_t, dict):
-            raise SpecError(f"{source}: [bisection] must be a table")
-        bisection = _bisection(bis_t, params, metrics_all, source)
 
+def _optional_table(data: dict[str, Any], key: str, source: str) -> dict[str, Any] | None:
+    t = data.get(key)
+    if t is not None and not isinstance(t, dict):
+        raise SpecError(f"{source}: [{key}] must be a table")
+    return t
+
+
+def _each_parameter_once(source: str, sections: list[tuple[str, list[str]]]) -> None:
     seen: dict[str, str] = {}
-    sections = [("base", [k for k, _ in base]), ("grid", [k for k, _ in grid]),
-                ("random", [d.parameter for d in random.distributions] if random else []),
-                ("bisection", [bisection.parameter] if bisection else [])]
     for section, names in sections:
         for k in names:
             if k in seen:
@@ -397,10 +379,9 @@ def spec_from_dict(data: dict[str, Any], source: str, text: str = "") -> StudySp
                                 "give each parameter in one place")
             seen[k] = section
 
-    n_cases = math.prod(len(v) for _, v in grid) * (random.draws if random else 1)
-    if n_cases > MAX_CASES:
-        raise SpecError(f"{source}: the spec makes {n_cases} cases; at most {MAX_CASES}")
 
+def _metric_names(data: dict[str, Any], model: str, metrics_all: tuple[str, ...],
+                  source: str) -> tuple[str, ...]:
     metrics_v = data.get("metrics", list(metrics_all))
     if not isinstance(metrics_v, list) or not metrics_v or not all(
             isinstance(m, str) for m in metrics_v):
@@ -410,6 +391,11 @@ def spec_from_dict(data: dict[str, Any], source: str, text: str = "") -> StudySp
         if m not in metrics_all:
             raise SpecError(f"{source}: metrics: unknown metric {m!r} for model {model} "
                             f"(allowed: {', '.join(metrics_all)})")
+    return tuple(metrics_v)
+
+
+def _report_kind(data: dict[str, Any], model: str, grid: list[tuple[str, Any]],
+                 random: Any, bisection: Any, source: str) -> str:
     report = data.get("report", "summary")
     if report not in REPORTS:
         raise SpecError(f"{source}: report = {report!r} is not allowed: give one of "
@@ -423,13 +409,44 @@ def spec_from_dict(data: dict[str, Any], source: str, text: str = "") -> StudySp
                         "[grid] whose first key is the direction (e.g. environment_heading_deg)")
     if report == "monte-carlo" and random is None:
         raise SpecError(f"{source}: report = \"monte-carlo\" needs a [random] table")
+    return str(report)
+
+
+def spec_from_dict(data: dict[str, Any], source: str, text: str = "") -> StudySpec:
+    """Validate a parsed spec (see the module docstring) into a :class:`StudySpec`."""
+    _unknown(data, TOP_KEYS, source, "")
+    base_t = dict(_table(data, "base", source))
+    model = base_t.pop("model", None)
+    if model not in MODEL_PARAMS:
+        raise SpecError(f"{source}: base.model = {model!r} is not allowed: give one of "
+                        f"{', '.join(MODEL_PARAMS)}")
+    params = {p.name: p for p in MODEL_PARAMS[model]}
+    metrics_all = MODEL_METRICS[model]
+
+    _unknown(base_t, list(params), source, "base.")
+    base = tuple((k, check_value(params[k], v, f"{source}: base.{k}")) for k, v in base_t.items())
+    grid = _grid(data, params, source)
+    random_t = _optional_table(data, "random", source)
+    random = None if random_t is None else _random(random_t, params, source)
+    bis_t = _optional_table(data, "bisection", source)
+    bisection = None if bis_t is None else _bisection(bis_t, params, metrics_all, source)
+    _each_parameter_once(source, [
+        ("base", [k for k, _ in base]), ("grid", [k for k, _ in grid]),
+        ("random", [d.parameter for d in random.distributions] if random else []),
+        ("bisection", [bisection.parameter] if bisection else [])])
+
+    n_cases = math.prod(len(v) for _, v in grid) * (random.draws if random else 1)
+    if n_cases > MAX_CASES:
+        raise SpecError(f"{source}: the spec makes {n_cases} cases; at most {MAX_CASES}")
+    metrics = _metric_names(data, model, metrics_all, source)
+    report = _report_kind(data, model, grid, random, bisection, source)
 
     name = data.get("name", Path(source).stem)
     description = data.get("description", "")
     if not isinstance(name, str) or not name or not isinstance(description, str):
         raise SpecError(f"{source}: name must be a non-empty string and description a string")
     return StudySpec(name=name, description=description, source=source, text=text, model=model,
-                     report=report, metrics=tuple(metrics_v), base=base, grid=tuple(grid),
+                     report=report, metrics=metrics, base=base, grid=tuple(grid),
                      random=random, bisection=bisection)
 
 

@@ -42,12 +42,10 @@ How it is solved (docs/allocation.md has the measurements behind each step):
 from __future__ import annotations
 
 import math
-import warnings
 from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
 
 import numpy as np
-import osqp  # type: ignore[import-untyped, unused-ignore]
 import scipy.sparse as sp
 from scipy.linalg.lapack import dgesv as _dgesv
 from scipy.optimize import nnls
@@ -65,6 +63,12 @@ from azimuthsim.dp.allocation.base import (
     make_result,
     pinv_forces,
 )
+from azimuthsim.dp.allocation.osqp_adapter import (
+    MAX_ITER_REACHED,
+    SOLVED,
+    OsqpSolver,
+    SolverError,
+)
 from azimuthsim.dp.allocation.pinv import pinv_saturated_forces
 from azimuthsim.dp.layout import ThrusterSpec
 from azimuthsim.errors import InputError
@@ -73,8 +77,6 @@ DEFAULT_SLACK_WEIGHT = 1e6  # Q, scaled units (see retry.py for the second, stif
 QP_OPTIONS = ("weights", "shortfall_tol", "slack_weight", "polygon_sides", "eps_abs", "eps_rel",
               "max_iter", "polish", "osqp_settings")
 
-_SOLVED = (int(osqp.SolverStatus.OSQP_SOLVED), int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE))
-_MAX_ITER = int(osqp.SolverStatus.OSQP_MAX_ITER_REACHED)
 FIRST_CHUNK_ITER = 25  # OSQP runs in chunks of 25, 50, 100, ... iterations (see _solve); the
 # refinement after each chunk usually certifies the active set after the first (median qp-slew
 # solve 226 -> 165 us with 100 -> 25, docs/performance.md)
@@ -140,7 +142,6 @@ class QpAllocator:
         N = int(_positive("polygon_sides", polygon_sides, integer=True, minimum=3.5))
         self._max_iter = int(_positive("max_iter", max_iter, integer=True))
         self._first_chunk = min(FIRST_CHUNK_ITER, self._max_iter)
-        self._osqp_max_iter = self._first_chunk
         settings: dict[str, Any] = {
             "eps_abs": _positive("eps_abs", eps_abs), "eps_rel": _positive("eps_rel", eps_rel),
             # no wall-clock limit (OSQP's default 1e10 s stands): iteration caps only
@@ -151,12 +152,8 @@ class QpAllocator:
             # P made ADMM slower (measured: iterations p99 4000 -> ~1300 without it)
             "scaling": 0,
         }
-        self._prob: Any = osqp.OSQP()
-        known = {k for k in dir(self._prob.ext.OSQPSettings) if not k.startswith("_")}
-        unknown = sorted(set(osqp_settings or {}) - known)
-        if unknown:
-            raise InputError(f"osqp_settings: unknown OSQP setting(s) {unknown}; "
-                             f"allowed: {sorted(known)}")
+        self._prob: OsqpSolver | None = OsqpSolver()
+        self._prob.check_settings(dict(osqp_settings or {}))
         settings.update(osqp_settings or {})
         self.polygon_sides = N
         self._polish = bool(polish)
@@ -218,12 +215,9 @@ class QpAllocator:
         self._P_dense = 2.0 * (np.diag(g.col_weight) + Q * g.B_s.T @ g.B_s)
         P = sp.csc_matrix(np.triu(self._P_dense))
         try:
-            self._prob.setup(P, np.zeros(m), A, self._l.copy(), self._h.copy(), **settings)
-        except (ValueError, RuntimeError, osqp.OSQPException):  # pragma: no cover - defensive
+            self._prob.setup(P, np.zeros(m), A, self._l.copy(), self._h.copy(), settings)
+        except SolverError:  # pragma: no cover - defensive
             self._prob = None
-        solver = getattr(self._prob, "_solver", None)
-        self._direct = all(hasattr(solver, a) for a in (
-            "update_data_vec", "update_data_mat", "solve", "solution", "info"))
         self.last_solver_status = "not-run"  # diagnostics of the latest call
         self.last_iterations = 0
         self.last_refined = "no"
@@ -430,8 +424,7 @@ class QpAllocator:
             chunk = min(chunk, self._max_iter - done)
             try:
                 v, y, status_val = self._osqp_run(prob, q_v, lo_v, hi_v, data, chunk, first)
-            except (ValueError, RuntimeError, TypeError, AttributeError,
-                    osqp.OSQPException) as exc:
+            except SolverError as exc:
                 self.last_solver_status = f"error: {exc!r}"
                 self._reset_warm_start()
                 return None
@@ -442,7 +435,7 @@ class QpAllocator:
                 self._reset_warm_start()
                 return None
             x = u0 + v
-            solved = status_val in _SOLVED
+            solved = status_val in SOLVED
             if self._polish:
                 # also for an iterate OSQP does not call solved yet: the refinement checks itself
                 refined = self._refine(x, y, A, q, tau_s, lo, hi, near_optimal=solved)
@@ -450,56 +443,29 @@ class QpAllocator:
                     self.last_refined = "demand-exact" if refined[1] else "penalized"
                     self.last_iterations = done
                     return refined[0], True
-            if solved or status_val != _MAX_ITER or done >= self._max_iter:
+            if solved or status_val != MAX_ITER_REACHED or done >= self._max_iter:
                 self.last_iterations = done
                 return x, solved
             chunk *= 2  # not certified yet: continue ADMM from where it stopped
 
-    def _osqp_run(self, prob: Any, q: Floats, lo: Floats, hi: Floats, Ax: Floats | None,
-                  max_iter: int, update: bool) -> tuple[Floats, Floats, int]:
+    def _osqp_run(self, prob: OsqpSolver, q: Floats, lo: Floats, hi: Floats,
+                  Ax: Floats | None, max_iter: int, update: bool) -> tuple[Floats, Floats, int]:
         """(Update and) solve with at most ``max_iter`` iterations, continuing from the last
-        iterate (warm start); (x, y, status value). Records status and iterations.
-
-        With osqp 1.x the compiled solver object is called directly (``prob._solver``): the
-        Python wrapper's update/solve add ~30 us per call (constant lookups, a results
-        namespace). Anything else goes through the public interface.
-        """
-        solver = getattr(prob, "_solver", None) if self._direct else None
-        if max_iter != self._osqp_max_iter:
-            if solver is not None:
-                prob.settings.max_iter = max_iter
-                solver.update_settings(prob.settings)
-            else:
-                prob.update_settings(max_iter=max_iter)
-            self._osqp_max_iter = max_iter
-        if solver is not None:
-            if update:
-                solver.update_data_vec(q=q, l=lo, u=hi)
-                if Ax is not None:
-                    solver.update_data_mat(P_x=None, P_i=None, A_x=Ax, A_i=None)
-            solver.solve()
-            info, sol = solver.info, solver.solution
-            x, y = np.array(sol.x, dtype=np.float64), np.array(sol.y, dtype=np.float64)
-        else:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                if update and Ax is not None:
-                    prob.update(q=q, l=lo, u=hi, Ax=Ax)
-                elif update:
-                    prob.update(q=q, l=lo, u=hi)
-                res = prob.solve(raise_error=False)
-            info = res.info
-            x, y = np.array(res.x, dtype=np.float64), np.array(res.y, dtype=np.float64)
-        self.last_solver_status = str(info.status)
-        self.last_iterations = int(info.iter)
-        return x, y, int(info.status_val)
+        iterate (warm start); (x, y, status value). Records status and iterations."""
+        prob.set_max_iter(max_iter)
+        if update:
+            prob.update(q, lo, hi, Ax)
+        sol = prob.solve()
+        self.last_solver_status = sol.status
+        self.last_iterations = sol.iterations
+        return sol.x, sol.y, sol.status_val
 
     def _reset_warm_start(self) -> None:
         if self._prob is None:  # pragma: no cover - defensive
             return
         try:
             self._prob.warm_start(x=np.zeros(self._geom.m), y=np.zeros(self._l.size))
-        except (ValueError, RuntimeError, osqp.OSQPException):  # pragma: no cover - defensive
+        except SolverError:  # pragma: no cover - defensive
             self._prob = None
 
     def allocate(self, tau_cmd_b: Floats, azimuth_now_rad: Floats, available: Bools,
