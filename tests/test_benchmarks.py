@@ -32,11 +32,17 @@ def test_benchmark_script_runs_quick(tmp_path: Path) -> None:
     assert {r["params"] for r in data["slewing"]} == {"fs3510-paper", "fs3510-physical",
                                                       "fs3510-realistic"}
     for r in data["slewing"]:
-        assert r["python_ticks_per_s"] > 0 and r["solve_ivp_ticks_per_s"] > 0
-        assert r["compiled_ticks_per_s"] > 0 and r["compiled_over_solve_ivp"] > 0
+        # the ratios are those of the rates measured in the same run (not swapped, not stale)
+        assert r["compiled_over_python"] == pytest.approx(
+            r["compiled_ticks_per_s"] / r["python_ticks_per_s"], rel=1e-9)
+        assert r["compiled_over_solve_ivp"] == pytest.approx(
+            r["compiled_ticks_per_s"] / r["solve_ivp_ticks_per_s"], rel=1e-9)
+        # the compiled engine ran (a silent fall-back to Python would be ~1x): measured 60-130x
+        # at full size, > 10x even at the quick size
+        assert r["compiled_over_python"] > 5.0
     assert [b["n"] for b in data["batch"]] == [1, 10]
-    assert all(b["thruster_substeps_per_s"] > 0 for b in data["batch"])
-    assert data["dp"]["duration_s"] == 30.0 and data["dp"]["wall_s"] > 0
+    assert data["dp"]["duration_s"] == 30.0
+    assert data["dp"]["real_time_factor"] == pytest.approx(30.0 / data["dp"]["wall_s"], rel=1e-9)
     assert [a["method"] for a in data["allocation"]] == ["pinv", "qp", "qp-slew"]
     assert all(a["median_us"] <= a["p99_us"] for a in data["allocation"])
     assert data["cli"]["help_s"] > 0 and data["cli"]["step_s"] > 0

@@ -23,14 +23,13 @@ from azimuthsim.dp.scenario import SCENARIO_NAMES, DPScenario, load_scenario
 from azimuthsim.dp.simulator import simulate_dp
 from azimuthsim.dp.vessel import (
     VesselParams,
-    coriolis_matrix,
     current_b,
     linear_damping,
     load_vessel,
     mass_matrix,
-    nonlinear_damping,
     vessel_derivatives,
 )
+from vessel_oracle import coriolis_matrix, nonlinear_damping
 
 ZERO3 = np.zeros(3)
 V_C = 0.5  # m/s, the review's reference current

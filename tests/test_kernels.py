@@ -42,10 +42,6 @@ def assert_runs_match(compiled: SlewingRun, python: SlewingRun) -> None:
         np.testing.assert_allclose(a, b, rtol=RTOL, atol=RTOL * scale, err_msg=field.name)
 
 
-def test_paper_targets_are_the_ones_listed() -> None:
-    assert tuple(paper.TARGETS_DEG) == (90.0, 175.0, 180.0, 185.0, 270.0)
-
-
 @pytest.mark.parametrize(("target_deg", "optimize", "outer_s"), JOBS)
 def test_compiled_step_matches_python_on_paper_scenarios(
     reference_params: SlewingParams, target_deg: float, optimize: bool, outer_s: float

@@ -41,13 +41,28 @@ def test_final_angles_with_optimization(runs: dict[str, SlewingRun], target: flo
 
 
 def test_pressure_and_torque_limits(runs: dict[str, SlewingRun]) -> None:
-    # Fig. 5i/5j: +-21 MPa and +-250 N*m; the torque is p * D_M (eq. 6), D_M = 1.2e-5 m^3/rad
+    """Fig. 5i/5j: +-21 MPa and +-250 N*m. The recorded torque is the one that accelerates the
+    motors: the angular-momentum balance of eq. (7), J (omega(t) - omega(0)) = int (T - B_M omega
+    - C_f |p| D_M tanh(omega / w_s)) dt (T_L = 0), holds on the recorded series to 1e-3 of
+    J max|omega| (trapezoidal rule on the 10 ms ticks: 1e-4 measured; a torque 3 % off
+    breaks it by 4e-2)."""
+    p = load_params("fs3510-paper")
+    m = p.motor
+    d = p.total_displacement_m3_per_rad(m.motors_installed)
     for t in (90.0, 180.0, 270.0):
         run = runs[paper.scenario_key(t, False)]
         assert run.pressure_Pa.max() == pytest.approx(21e6, rel=0.03)
         assert run.pressure_Pa.min() == pytest.approx(-21e6, rel=0.03)
-        assert np.allclose(run.motor_torque_Nm, run.pressure_Pa * 1.2e-5)
         assert run.motor_torque_Nm.max() == pytest.approx(250.0, rel=0.03)
+        w = run.motor_speed_rad_per_s
+        net = (run.motor_torque_Nm - m.viscous_damping_Nm_s_per_rad * w
+               - m.coulomb_friction_coefficient * np.abs(run.pressure_Pa) * d
+               * np.tanh(w / m.friction_smoothing_speed_rad_per_s))
+        impulse = np.concatenate([[0.0], np.cumsum(0.5 * (net[1:] + net[:-1])
+                                                   * np.diff(run.time_s))])
+        momentum = m.shaft_inertia_kg_m2 * (w - w[0])
+        assert np.max(np.abs(momentum - impulse)) <= 1e-3 * m.shaft_inertia_kg_m2 * np.max(
+            np.abs(w))
 
 
 @pytest.mark.parametrize("target", [90.0, 180.0, 270.0])

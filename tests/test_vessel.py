@@ -15,13 +15,11 @@ from scipy.linalg import expm
 
 from azimuthsim.dp.vessel import (
     VesselParams,
-    coriolis_matrix,
     current_b,
     kinetic_energy_J,
     linear_damping,
     load_vessel,
     mass_matrix,
-    nonlinear_damping,
     rk4_vessel,
     rotation,
     vessel_derivatives,
@@ -29,6 +27,7 @@ from azimuthsim.dp.vessel import (
     vessel_to_dict,
 )
 from azimuthsim.errors import ParameterError
+from vessel_oracle import coriolis_matrix, nonlinear_damping
 
 ZERO3 = np.zeros(3)
 NO_CURRENT = np.zeros(2)

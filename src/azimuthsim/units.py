@@ -22,16 +22,10 @@ M3_PER_REV_TO_M3_PER_RAD = 1.0 / (2.0 * math.pi)
 Floats = NDArray[np.float64]
 
 
-def deg_to_rad(x: ArrayLike) -> Floats:
-    return np.asarray(x, dtype=float) * RAD_PER_DEG
-
 
 def rad_to_deg(x: ArrayLike) -> Floats:
     return np.asarray(x, dtype=float) / RAD_PER_DEG
 
-
-def rpm_to_rad_per_s(x: ArrayLike) -> Floats:
-    return np.asarray(x, dtype=float) * RAD_PER_S_PER_RPM
 
 
 def rad_per_s_to_rpm(x: ArrayLike) -> Floats:
@@ -49,9 +43,6 @@ def pa_to_mpa(x: ArrayLike) -> Floats:
 def m3_per_s_to_l_per_s(x: ArrayLike) -> Floats:
     return np.asarray(x, dtype=float) / M3_PER_S_PER_L_PER_S
 
-
-def m3_per_s_to_l_per_min(x: ArrayLike) -> Floats:
-    return np.asarray(x, dtype=float) / M3_PER_S_PER_L_PER_MIN
 
 
 def deg(x: float) -> float:

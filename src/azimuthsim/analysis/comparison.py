@@ -6,8 +6,6 @@ import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
-import numpy as np
-
 from azimuthsim import units
 from azimuthsim.analysis.metrics import settling_time_s, summary
 from azimuthsim.cosim.scheduler import SlewingRun, simulate_step
@@ -98,14 +96,3 @@ def compare(runs: dict[str, SlewingRun]) -> list[ComparisonRow]:
 
 def fidelity_passed(rows: list[ComparisonRow]) -> bool:
     return all(r.passed for r in rows if r.passed is not None)
-
-
-def peak_log_errors(rows: list[ComparisonRow]) -> np.ndarray:
-    """log(model/paper) of the peak metrics (the calibration's residuals)."""
-    out = []
-    for r in rows:
-        if r.metric.startswith(("peak ",)) and r.paper != 0 and r.model * r.paper > 0:
-            out.append(math.log(r.model / r.paper))
-        elif r.metric.startswith(("peak ",)):
-            out.append(5.0)  # wrong sign: a large residual
-    return np.asarray(out)

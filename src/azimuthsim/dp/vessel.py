@@ -314,16 +314,6 @@ def _linear_damping(d: DampingParams) -> Floats:
                      [0.0, d.d32_N_s, d.d33_N_m_s]])
 
 
-def rigid_body_mass_matrix(p: VesselParams) -> Floats:
-    """M_RB (3x3, kg / kg*m / kg*m^2) about the CO."""
-    return _rigid_body_mass(p.inertia)
-
-
-def added_mass_matrix(p: VesselParams) -> Floats:
-    """M_A (3x3), the zero-frequency added mass."""
-    return _added_mass(p.inertia)
-
-
 def mass_matrix(p: VesselParams) -> Floats:
     """M = M_RB + M_A (3x3, symmetric positive definite)."""
     return _mass_matrix(p.inertia)
@@ -332,23 +322,6 @@ def mass_matrix(p: VesselParams) -> Floats:
 def linear_damping(p: VesselParams) -> Floats:
     """D_L (3x3): the linear damping matrix (D_L + D_L^T positive definite), on nu (not nu_r)."""
     return _linear_damping(p.damping)
-
-
-def coriolis_matrix(nu_r_b: ArrayLike, p: VesselParams) -> Floats:
-    """C(nu_r) = C_RB(nu_r) + C_A(nu_r) (3x3, skew-symmetric).
-
-    C_RB in the parametrisation independent of the linear velocities, and C_A of the symmetric
-    added mass (Fossen 2021, ch. 6, 3-DOF maneuvering model; ch. 10, Property 10.1).
-    """
-    u, v, r = (float(x) for x in np.asarray(nu_r_b, dtype=float))
-    i = p.inertia
-    m, xg = i.mass_kg, i.cg_x_m
-    c_rb = np.array([[0.0, -m * r, -m * xg * r], [m * r, 0.0, 0.0], [m * xg * r, 0.0, 0.0]])
-    a = i.ma22_kg * v + i.ma23_kg_m * r
-    b = i.ma11_kg * u
-    c_a = np.array([[0.0, 0.0, -a], [0.0, 0.0, b], [a, -b, 0.0]])
-    total: Floats = c_rb + c_a
-    return total
 
 
 @jitable
@@ -373,21 +346,6 @@ def _cross_flow(v: float, r: float, length_m: float) -> tuple[float, float]:
     xi2 = xi * xi
     return (half * cc * (2.0 * xi + 2.0 * xi * xi2 / 3.0),
             half * half * cc * (0.5 + xi2 - xi2 * xi2 / 6.0))
-
-
-def nonlinear_damping(nu_r_b: ArrayLike, p: VesselParams) -> Floats:
-    """d_c(nu_r) (N, N, N*m): the quadratic current-load term on the left-hand side.
-
-    Surge 1/2 rho L_pp T C_Xc |u_r| u_r (OCIMF-type); sway and yaw by cross-flow drag
-    1/2 rho T C_D (I_Y, I_N) (Fossen 2021, ch. 6). The load the flow exerts on the hull is
-    -d_c(nu_r); its power nu_r . d_c(nu_r) >= 0 (it only dissipates). Same terms as
-    :func:`vessel_rhs`.
-    """
-    u, v, r = (float(x) for x in np.asarray(nu_r_b, dtype=float))
-    k = p.constants
-    iy, i_n = _cross_flow(v, r, k.length_pp_m)
-    return np.array([k.current_surge_factor_kg_per_m * abs(u) * u,
-                     k.cross_flow_factor_kg_per_m2 * iy, k.cross_flow_factor_kg_per_m2 * i_n])
 
 
 def current_b(psi_rad: float, current_n_m_per_s: ArrayLike) -> Floats:

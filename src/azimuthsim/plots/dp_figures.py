@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -13,7 +12,6 @@ import numpy as np
 from azimuthsim import units
 from azimuthsim.dp.metrics import FOOTPRINT_HEADING_RAD, FOOTPRINT_RADIUS_M
 from azimuthsim.dp.simulator import DPRun
-from azimuthsim.io import write_bytes
 from azimuthsim.plots.common import new_figure, png_bytes
 
 
@@ -94,11 +92,6 @@ def _circle(x: float, y: float, r: float) -> Any:
     from matplotlib.patches import Circle
 
     return Circle((x, y), r, fill=False, ls="--", color="tab:red", lw=0.8)
-
-
-def write_dp_figures(run: DPRun, out_dir: Path) -> list[Path]:
-    images = render_dp_figures(run)
-    return [write_bytes(out_dir / name, data) for name, data in images.items()]
 
 
 def render_comparison(runs: Sequence[DPRun], rows: Sequence[dict[str, float]]) -> bytes:
