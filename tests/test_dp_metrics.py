@@ -1,0 +1,99 @@
+"""Every DP metric on a small constructed run, against values worked out by hand.
+
+The run is a real DPRun (scenario, thruster names) whose recorded columns are replaced by a
+few rows with chosen values, so each metric's definition is checked exactly: an RMS computed as
+the mean of |e|, a travel that forgets the sign, an energy off by the tick, a footprint that
+ignores the heading would each fail here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from azimuthsim.dp.metrics import dp_metrics, thrust_inside_sectors
+from azimuthsim.dp.scenario import load_scenario
+from azimuthsim.dp.simulator import DPRun, simulate_dp
+
+DT = 0.1
+
+
+@pytest.fixture(scope="module")
+def run() -> DPRun:
+    sc = load_scenario("station-keeping")
+    real = simulate_dp(sc, thrusters="ideal", allocator="pinv", duration_s=1.0)
+    t = np.arange(6) * DT
+    cols = {k: np.zeros(6) for k in real.columns}
+    cols["time_s"] = t
+    # position errors 0, 3, 4, 0, 1, 0 m: mean square (9 + 16 + 1) / 6 = 26 / 6
+    cols["position_error_m"] = np.array([0.0, 3.0, 4.0, 0.0, 1.0, 0.0])
+    # heading errors: 2 deg at row 4 (outside the 1 deg footprint), -0.5 deg at row 5
+    cols["heading_error_rad"] = np.radians([0.0, 0.0, 0.0, 0.0, 2.0, -0.5])
+    names = real.thruster_names
+    az = [s.name for s in sc.thrusters if s.kind == "azimuth"]
+    # the first azimuth turns +10, -30, +5, +3, -3 deg (travel 51 deg), the others stand still
+    cols[f"{az[0]}_azimuth_rad"] = np.radians([0.0, 10.0, -20.0, -15.0, -12.0, -15.0])
+    # 1 MW on one thruster for every row, 2 MW on another from row 3: 6 * 1 + 3 * 2 MW ticks
+    cols[f"{names[0]}_shaft_power_W"] = np.full(6, 1e6)
+    cols[f"{names[1]}_shaft_power_W"] = np.array([0.0, 0.0, 0.0, 2e6, 2e6, 2e6])
+    # shortfall (30, 40) kN at row 2 (50 kN), a moment of -70 kN m at row 3
+    cols["shortfall_x_N"][2], cols["shortfall_y_N"][2] = 30e3, 40e3
+    cols["shortfall_n_Nm"][3] = -70e3
+    scenario = dataclasses.replace(sc, metrics_start_s=0.0)
+    return dataclasses.replace(real, scenario=scenario, columns=cols)
+
+
+def test_every_metric_has_its_defined_value(run: DPRun) -> None:
+    m = dp_metrics(run)
+    exact = {
+        "duration_s": 0.5,
+        "metrics_from_s": 0.0,
+        "rms_position_error_m": math.sqrt(26.0 / 6.0),
+        "max_position_error_m": 4.0,
+        "max_heading_error_deg": 2.0,
+        "rms_heading_error_deg": math.sqrt((4.0 + 0.25) / 6.0),
+        # rows 1 and 2 (beyond 2 m) and row 4 (beyond 1 deg): 3 ticks of 0.1 s
+        "time_outside_footprint_s": 0.3,
+        # (6 x 1 MW + 3 x 2 MW) x 0.1 s = 1.2 MJ
+        "shaft_energy_MJ": 1.2,
+        "total_azimuth_travel_deg": 51.0,
+        # RMS of (0, 0, 50, 0, 0, 0) kN
+        "rms_allocation_shortfall_force_kN": 50.0 / math.sqrt(6.0),
+        "max_allocation_shortfall_force_kN": 50.0,
+        "max_allocation_shortfall_moment_kNm": 70.0,
+    }
+    assert set(m) == set(exact)
+    for key, value in exact.items():
+        assert m[key] == pytest.approx(value, rel=1e-12, abs=1e-12), key
+
+
+def test_the_settling_window_drops_the_rows_before_it(run: DPRun) -> None:
+    m = dp_metrics(run, settle_s=0.3)  # rows 3, 4, 5
+    assert m["metrics_from_s"] == 0.3
+    assert m["rms_position_error_m"] == pytest.approx(math.sqrt(1.0 / 3.0), rel=1e-12)
+    assert m["max_position_error_m"] == 1.0
+    assert m["time_outside_footprint_s"] == pytest.approx(0.1, rel=1e-12)
+    assert m["shaft_energy_MJ"] == pytest.approx((3 * 1e6 + 3 * 2e6) * DT / 1e6, rel=1e-12)
+    assert m["total_azimuth_travel_deg"] == pytest.approx(6.0, rel=1e-12)  # +3, -3
+
+
+def test_thrust_inside_sectors_is_the_largest_thrust_with_the_azimuth_in_a_sector() -> None:
+    sc = load_scenario("station-keeping")
+    real = simulate_dp(sc, thrusters="ideal", allocator="pinv", duration_s=1.0)
+    spec = next(s for s in sc.thrusters if s.kind == "azimuth" and s.forbidden_sectors_rad)
+    lo, hi = spec.forbidden_sectors_rad[0]
+    mid = 0.5 * (lo + hi)
+    cols = {k: v[:4].copy() for k, v in real.columns.items()}
+    for s in sc.thrusters:
+        cols[f"{s.name}_available"] = np.ones(4)
+    cols[f"{spec.name}_azimuth_rad"] = np.array([lo - 0.2, mid, mid, hi + 0.2])
+    cols[f"{spec.name}_thrust_N"] = np.array([400e3, 120e3, -90e3, 500e3])
+    worst = thrust_inside_sectors(dataclasses.replace(real, columns=cols))
+    assert worst[spec.name] == 120e3
+    # the sector lapses while the thruster it protects is lost: nothing counts then
+    assert spec.sector_protects and spec.sector_protects[0]
+    cols[f"{spec.sector_protects[0]}_available"] = np.zeros(4)
+    assert thrust_inside_sectors(dataclasses.replace(real, columns=cols))[spec.name] == 0.0
