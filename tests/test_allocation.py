@@ -31,12 +31,13 @@ from azimuthsim.dp.allocation import (
     AllocationResult,
     make_allocator,
 )
-from azimuthsim.dp.allocation.base import TINY_THRUST_FRACTION, make_geometry, wrap_to_pi
+from azimuthsim.dp.allocation.base import TINY_THRUST_FRACTION, make_geometry
 from azimuthsim.dp.allocation.osqp_adapter import Solution
 from azimuthsim.dp.allocation.qp import DEFAULT_SLACK_WEIGHT
 from azimuthsim.dp.allocation.qp_slew import wedge_for
 from azimuthsim.dp.layout import ThrusterSpec, allowed, generalized_force, in_sector
 from azimuthsim.errors import InputError
+from azimuthsim.slewing.azimuth_optimizer import shortest_rotation
 
 PI = math.pi
 POLY_R = math.cos(PI / 16)  # the 16-gon's inscribed circle, relative to T_max
@@ -174,7 +175,7 @@ def check_slew_and_sectors(specs: tuple[ThrusterSpec, ...], res: AllocationResul
             continue
         a = float(res.azimuth_rad[i])
         if res.thrust_N[i] > 0.0:
-            assert abs(wrap_to_pi(a - a0[i])) <= limit[i] + 1e-9
+            assert abs(shortest_rotation(a - a0[i])) <= limit[i] + 1e-9
             assert allowed(s, a), (a, s.forbidden_sectors_rad)
         if allowed(s, float(a0[i])):  # from an allowed angle, even an idle one stays allowed
             assert allowed(s, a)
@@ -316,7 +317,7 @@ def test_polygon_is_conservative_by_cos_pi_over_n_between_vertices() -> None:
         tau = 1e5 * np.array([math.cos(theta), math.sin(theta), 0.0])
         qp = make_allocator("qp", specs).allocate(tau, a0, avail, lim)
         assert qp.thrust_N[0] == pytest.approx(1e5 * reach, rel=1e-4)
-        assert wrap_to_pi(qp.azimuth_rad[0] - theta) == pytest.approx(0.0, abs=1e-4)
+        assert shortest_rotation(qp.azimuth_rad[0] - theta) == pytest.approx(0.0, abs=1e-4)
         pinv = make_allocator("pinv", specs).allocate(tau, a0, avail, lim)
         assert pinv.thrust_N[0] == pytest.approx(1e5)  # the exact circle
     many = make_allocator("qp", specs, polygon_sides=64).allocate(

@@ -21,16 +21,16 @@ from azimuthsim.dp.dp_controller import (
     DEFAULT_DP_PERIOD_S,
     DPControllerParams,
     DPControllerState,
-    Gains,
+    PIDGains,
     add_measurement_noise,
     controller_from_table,
     design_gains,
     dp_update,
     initial_state,
     rotation_b_to_n,
-    wrap_angle,
 )
 from azimuthsim.errors import InputError, ParameterError
+from azimuthsim.slewing.azimuth_optimizer import shortest_rotation
 
 MASS_KG = 1.2e7
 IZ_KG_M2 = 1.5e10
@@ -76,7 +76,7 @@ def _closed_loop(
     wind_b: Vec = ZERO3,
     wind_estimate_b: Vec = ZERO3,
     eta0: Vec = ZERO3,
-) -> tuple[Vec, Vec, Vec, DPControllerState, Gains]:
+) -> tuple[Vec, Vec, Vec, DPControllerState, PIDGains]:
     """Plant at 0.1 s (RK4), DP at 1 s. dist_n: (F_N, F_E, N_z) constant in n; wind_b: in b."""
     g = design_gains(M_PLANT, D_PLANT, p)
     m_inv = 1.0 / np.diag(M_PLANT)
@@ -208,7 +208,7 @@ def test_heading_wrap_350_to_10_turns_plus_20(setpoint_deg: float) -> None:
     assert np.all(np.diff(turn_deg) >= -1e-9)  # only ever turns to starboard (+)
     assert turn_deg.max() <= 20.0 + 1e-9
     assert abs(turn_deg[-1] - 20.0) < 0.01
-    assert abs(wrap_angle(float(etas[-1, 2]) - math.radians(10.0))) < math.radians(0.01)
+    assert abs(shortest_rotation(float(etas[-1, 2]) - math.radians(10.0))) < math.radians(0.01)
     assert np.all(np.abs(etas[:, 2]) <= math.pi + 1e-9)  # stored heading stays near [-pi, pi]
 
 
@@ -228,7 +228,7 @@ def test_heading_error_is_wrapped_in_pid() -> None:
 @settings(max_examples=40, deadline=None)
 @given(st.floats(-math.pi, math.pi), st.floats(-4 * math.pi, 4 * math.pi))
 def test_reference_takes_shortest_turn(psi0: float, psi_sp: float) -> None:
-    short = wrap_angle(psi_sp - psi0)
+    short = shortest_rotation(psi_sp - psi0)
     if abs(short) > math.pi - 0.05 or abs(short) < 1e-3:
         return  # ambiguous (near 180 deg) or no turn
     etas, _ = _reference_run(DPControllerParams(), np.array([0.0, 0.0, psi0]),
@@ -387,7 +387,7 @@ def test_integrator_clamp_and_immediate_unwind() -> None:
     assert np.all(np.abs(tau_i) <= limits * (1 + 1e-9))
     assert np.abs(tau_i).max() / limits[np.argmax(np.abs(tau_i) / limits)] > 0.999
     e = meas - s.eta_d_n
-    e[2] = wrap_angle(float(e[2]))
+    e[2] = shortest_rotation(float(e[2]))
     # the output uses exactly the clamped integral action
     assert np.allclose(tau, -g.Kp @ R.T @ e - tau_i, rtol=1e-9)
     # reversing the position error unwinds at once: per DOF (Ki diagonal here) the new action

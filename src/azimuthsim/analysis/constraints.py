@@ -19,9 +19,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-import numpy as np
-
-from azimuthsim.analysis.metrics import settling_time_s, signed_peak
+from azimuthsim.analysis.metrics import settling_time_s, signed_peak, time_to_fraction_s
 from azimuthsim.cosim.scheduler import StepScenario, healthy_count, simulate_step
 from azimuthsim.params.schema import SlewingParams
 from azimuthsim.slewing.reach import slew_window_from_rest
@@ -55,11 +53,6 @@ class SlewConstraints:
         return row.turn_rad / row.time_to_complete_s if row.time_to_complete_s > 0 else math.inf
 
 
-def _first_time_reaching(time_s: np.ndarray, x: np.ndarray, level: float) -> float:
-    idx = np.nonzero(x >= level)[0]
-    return float(time_s[idx[0]]) if idx.size else math.inf
-
-
 def slew_constraints(
     p: SlewingParams,
     *,
@@ -85,7 +78,7 @@ def slew_constraints(
         rows.append(TurnRow(
             turn_rad=turn,
             peak_slew_rate_rad_per_s=abs(signed_peak(run.slew_rate_rad_per_s)),
-            time_to_90_percent_s=_first_time_reaching(run.time_s, run.azimuth_rad, 0.9 * turn),
+            time_to_90_percent_s=time_to_fraction_s(run, 0.9),
             time_to_complete_s=settling_time_s(run, band_fraction=0.0, min_band_rad=tolerance_rad),
         ))
         if progress is not None:

@@ -32,6 +32,19 @@ def settling_time_s(run: SlewingRun, *, band_fraction: float = 0.02,
     return float(run.time_s[idx[-1] + 1])
 
 
+def time_to_fraction_s(run: SlewingRun, fraction: float) -> float:
+    """First time the azimuth has covered ``fraction`` of the commanded travel, sign-correct:
+    (azimuth - azimuth(0)) / (goal - azimuth(0)) >= fraction, the goal being the azimuth the
+    thruster steers to at the end (as in :func:`settling_time_s`). 0 for no travel, inf if
+    never reached. The one turn-time metric (constraints table, slewing-envelope study)."""
+    az = run.azimuth_rad
+    travel = float(run.steering_target_rad[-1]) - float(az[0])
+    if travel == 0.0:
+        return 0.0
+    idx = np.nonzero((az - az[0]) / travel >= fraction)[0]
+    return float(run.time_s[idx[0]]) if idx.size else float("inf")
+
+
 def summary(run: SlewingRun) -> dict[str, float]:
     """Headline SI numbers of one run."""
     return {

@@ -62,6 +62,7 @@ import numpy as np
 from azimuthsim.errors import InputError, ParameterError, finite_number
 from azimuthsim.jit import cached_kernel, jitable
 from azimuthsim.params.schema import describe_range
+from azimuthsim.slewing.azimuth_optimizer import shortest_rotation
 from azimuthsim.units import RAD_PER_DEG, Floats, deg
 
 DEFAULT_DP_PERIOD_S = 1.0
@@ -276,7 +277,7 @@ def _readonly(x: Any, shape: tuple[int, ...], name: str, err: type[Exception]) -
 
 
 @dataclass(frozen=True, slots=True)
-class Gains:
+class PIDGains:
     """PID gains (body frame, 3x3) and the model matrices used by the reference feed-forward."""
 
     Kp: Floats
@@ -292,7 +293,7 @@ class Gains:
 
 
 def design_gains(mass_matrix: np.ndarray, linear_damping: np.ndarray,
-                 p: DPControllerParams) -> Gains:
+                 p: DPControllerParams) -> PIDGains:
     """PID pole placement on the linear low-speed model M nu' + D nu = tau ([F21]).
 
     With Omega = diag(w_n), Z = diag(zeta) (surge, sway, yaw)::
@@ -325,7 +326,7 @@ def design_gains(mass_matrix: np.ndarray, linear_damping: np.ndarray,
                 f"this plant: Kd[{i},{i}] = 2 zeta w_n M - D = {Kd[i, i]:.3g} < 0 "
                 "(the linear damping alone exceeds the designed damping)"
             )
-    return Gains(Kp, Kd, Ki, M, D)
+    return PIDGains(Kp, Kd, Ki, M, D)
 
 
 # --- state ------------------------------------------------------------------------------------
@@ -356,17 +357,12 @@ class DPControllerState:
 def initial_state(eta_n_now: np.ndarray) -> DPControllerState:
     """Reference at the current pose, at rest, with an empty integrator."""
     eta = _readonly(eta_n_now, (3,), "eta_n_now", InputError).copy()
-    eta[2] = wrap_angle(float(eta[2]))
+    eta[2] = shortest_rotation(float(eta[2]))
     z = np.zeros(3)
     return DPControllerState(eta, z, z, eta, z)
 
 
 # --- helpers ----------------------------------------------------------------------------------
-
-
-def wrap_angle(a: float) -> float:
-    """Angle wrapped to [-pi, pi)."""
-    return (a + math.pi) % _TWO_PI - math.pi
 
 
 def rotation_b_to_n(psi_rad: float) -> Floats:
@@ -443,7 +439,7 @@ def _reference_step(state: DPControllerState, setpoint_n: Floats, dt_s: float,
     r = setpoint_n.copy()
     # Shortest turn: the setpoint heading unwrapped relative to the reference heading.
     psi_d = float(state.eta_d_n[2])
-    r[2] = psi_d + wrap_angle(float(setpoint_n[2]) - psi_d)
+    r[2] = psi_d + shortest_rotation(float(setpoint_n[2]) - psi_d)
     y = np.concatenate([state.setpoint_filtered_n, state.eta_d_n,
                         _project_velocity(state.eta_d_dot_n, vmax, rmax)])
     n = p.reference_substeps
@@ -467,7 +463,7 @@ def dp_update(
     setpoint_n: np.ndarray,
     wind_feedforward_b_N: np.ndarray,
     dt_s: float,
-    gains: Gains,
+    gains: PIDGains,
     p: DPControllerParams,
 ) -> tuple[DPControllerState, Floats]:
     """One DP tick: (C1)-(C6) with the reference at this tick, then (R1)-(R4) to the next.
@@ -490,7 +486,7 @@ def dp_update(
 
     # (C1) pose error in n, heading by the shortest angle; (C2) desired body velocity/accel.
     e = eta - state.eta_d_n
-    e[2] = wrap_angle(float(e[2]))
+    e[2] = shortest_rotation(float(e[2]))
     R = rotation_b_to_n(float(eta[2]))
     Rt = R.T
     nu_d = Rt @ state.eta_d_dot_n

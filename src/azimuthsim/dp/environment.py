@@ -46,6 +46,7 @@ from azimuthsim.dp.vessel import Vec, VesselConstants, VesselParams
 from azimuthsim.errors import ParameterError, TimingError
 from azimuthsim.jit import jitable
 from azimuthsim.params.schema import INF, describe_range
+from azimuthsim.slewing.azimuth_optimizer import shortest_rotation
 from azimuthsim.units import deg
 
 Floats = NDArray[np.float64]
@@ -325,10 +326,10 @@ class EnvironmentSeries:
         return int(self.time_s.shape[0])
 
 
-def wrap_pi(angle_rad: Floats) -> Floats:
-    """Angles wrapped to [-pi, pi)."""
-    a: Floats = np.mod(np.asarray(angle_rad, dtype=float) + math.pi, 2.0 * math.pi) - math.pi
-    return a
+def _wrapped(angle_rad: Floats) -> Floats:
+    """Each angle as slewing.azimuth_optimizer.shortest_rotation gives it, in [-pi, pi] (the one
+    angle wrap of the package, here over an array)."""
+    return np.array([shortest_rotation(float(a)) for a in np.asarray(angle_rad, dtype=float)])
 
 
 def change_profile(changes: Sequence[EnvironmentChange], time_s: Floats
@@ -478,8 +479,8 @@ def build_environment(p: EnvironmentParams, vessel: VesselParams, duration_s: fl
     return EnvironmentSeries(
         dt_s=float(dt_s), seed=seed, time_s=_frozen(t), current_n_m_per_s=_frozen(current),
         wind_speed_m_per_s=_frozen(wind_speed),
-        wind_from_n_rad=_frozen(wrap_pi(p.wind_from_n_rad + rot)),
-        wave_from_n_rad=_frozen(wrap_pi(p.wave_from_n_rad + rot)),
+        wind_from_n_rad=_frozen(_wrapped(p.wind_from_n_rad + rot)),
+        wave_from_n_rad=_frozen(_wrapped(p.wave_from_n_rad + rot)),
         wave_drift_m2=_frozen(scale**2 * drift), rotation_rad=_frozen(rot),
         scale=_frozen(scale), wave_drift_mean_m2=drift_mean, gust_std_m_per_s=gust_std,
     )

@@ -287,7 +287,7 @@ def parameter_points(spec: StudySpec) -> list[dict[str, Any]]:
 
 
 def _step_metrics(pl: StepPayload) -> dict[str, float]:
-    from azimuthsim.analysis.metrics import settling_time_s, signed_peak
+    from azimuthsim.analysis.metrics import settling_time_s, signed_peak, time_to_fraction_s
     from azimuthsim.cosim.scheduler import healthy_count, simulate_step
     from azimuthsim.slewing.reach import slew_window_from_rest
 
@@ -300,16 +300,10 @@ def _step_metrics(pl: StepPayload) -> dict[str, float]:
     goal = float(run.steering_target_rad[-1])
     travel = goal - float(az[0])
     done = settling_time_s(run, band_fraction=0.0, min_band_rad=pl.tolerance_rad)
-    if abs(travel) > 0:
-        frac = (az - az[0]) / travel
-        idx = np.nonzero(frac >= 0.9)[0]
-        t90 = float(run.time_s[idx[0]]) if idx.size else math.inf
-    else:
-        t90 = 0.0
     k_outer = min(round(pl.scenario.outer_period_s / pl.scenario.inner_period_s), az.size - 1)
     return {
         "time_to_complete_s": done,
-        "time_to_90_percent_s": t90,
+        "time_to_90_percent_s": time_to_fraction_s(run, 0.9),
         "settling_time_s": settling_time_s(run),
         "peak_slew_rate_rad_per_s": abs(signed_peak(run.slew_rate_rad_per_s)),
         "mean_slew_rate_rad_per_s": (abs(travel) / done if 0 < done < math.inf

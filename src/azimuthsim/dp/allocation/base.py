@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 
 from azimuthsim.dp.layout import ThrusterSpec, force_columns, generalized_force
 from azimuthsim.errors import InputError
+from azimuthsim.slewing.azimuth_optimizer import shortest_rotation
 
 Floats = NDArray[np.float64]
 Bools = NDArray[np.bool_]
@@ -77,11 +78,6 @@ class Allocator(Protocol):
         largest change of angle this outer period (qp-slew only; tunnels: ignored).
         """
         ...
-
-
-def wrap_to_pi(angle_rad: float) -> float:
-    """The angle in [-pi, pi)."""
-    return (angle_rad + math.pi) % TWO_PI - math.pi
 
 
 @dataclass(frozen=True, slots=True)
@@ -254,7 +250,7 @@ def project_to_wedge(fx: float, fy: float, a0: float, wedge: Wedge) -> tuple[flo
     t = math.hypot(fx, fy)
     if t == 0.0:
         return 0.0, 0.0
-    off = wrap_to_pi(math.atan2(fy, fx) - a0)
+    off = shortest_rotation(math.atan2(fy, fx) - a0)
     if wedge.lo_off_rad <= off <= wedge.hi_off_rad:
         return fx, fy
     best = (0.0, 0.0)
@@ -300,7 +296,7 @@ def commands_from_forces(geom: Geometry, u_s: Floats, a0: Floats, avail: Bools,
         if t <= TINY_THRUST_FRACTION * s.max_thrust_N:
             angle[i] = a0[i] + (wedge.rest_off_rad if wedge is not None else 0.0)
             continue
-        off = wrap_to_pi(math.atan2(fy, fx) - a0[i])
+        off = shortest_rotation(math.atan2(fy, fx) - a0[i])
         if wedge is not None:
             off = min(max(off, wedge.lo_off_rad), wedge.hi_off_rad)
         angle[i] = a0[i] + off

@@ -46,11 +46,11 @@ from azimuthsim.dp.allocation.base import (
     Bools,
     Floats,
     Wedge,
-    wrap_to_pi,
 )
 from azimuthsim.dp.allocation.qp import QP_OPTIONS, QpAllocator
 from azimuthsim.dp.layout import ThrusterSpec, active_sectors, in_sector
 from azimuthsim.errors import InputError
+from azimuthsim.slewing.azimuth_optimizer import shortest_rotation
 
 QP_SLEW_OPTIONS = (*QP_OPTIONS, "convexity_margin_rad", "sector_margin_rad")
 
@@ -137,7 +137,7 @@ def _idle_towards(lo: float, hi: float, a0: float, desired_rad: float | None, ro
     """
     if desired_rad is None:
         return Wedge(lo, hi)
-    d = wrap_to_pi(desired_rad - a0)  # [-pi, pi)
+    d = shortest_rotation(desired_rad - a0)  # [-pi, pi]
     up, down = (d, d - TWO_PI) if d >= 0 else (d + TWO_PI, d)  # the two ways round
     if up <= room_ccw and (-down > room_cw or up <= -down):
         target = up
