@@ -44,7 +44,13 @@ from numpy.typing import NDArray
 from azimuthsim.errors import InputError
 from azimuthsim.params.schema import SlewingParams
 from azimuthsim.slewing.azimuth_optimizer import shortest_rotation
+from azimuthsim.slewing.linearization import (
+    only_viscous_friction,
+    plant_jacobian,
+    without_pressure_limiter,
+)
 from azimuthsim.slewing.pd_controller import Gains
+from azimuthsim.slewing.plant import plant_constants
 
 Complexes = NDArray[np.complex128]
 Floats = NDArray[np.float64]
@@ -234,19 +240,21 @@ def plant_state_space(p: SlewingParams, *, healthy_motors: int | None = None) ->
     """Continuous plant of eqs. (16), (4), (7) with C_t: input alpha_d [rad].
 
     States (alpha [rad], p [Pa], omega_M [rad/s], theta_M [rad]); outputs, in order,
-    (theta_M, omega_M, p, alpha). Its linearisation is the Jacobian of
-    :func:`azimuthsim.slewing.stability.jacobian` at p0 = 0 (where C_f drops out).
+    (theta_M, omega_M, p, alpha). A and B are the Jacobian of ``slewing.plant.derivatives``
+    (slewing.linearization.plant_jacobian) at rest, with the pressure limiter out and without
+    the friction the paper's linear model leaves out (C_f of eq. 6, the constant T_c; B_M
+    stays): in closed form
+
+        A = [[-1/T1, 0, 0, 0], [(beta/V0) n_p k_p, -(beta/V0) C_t, -(beta/V0) D_M, 0],
+             [0, D_M/J, -B_M/J, 0], [0, 0, 1, 0]],   B = (1/T1, 0, 0, 0)
+
+    (tests/test_linear.py checks the two, and the transfer functions of eqs. 8, 9, agree).
     """
-    c = _coefficients(p, healthy_motors, leakage=True)
-    t1 = p.pump.swash_time_constant_s
-    stiff = c.bulk / c.volume
-    A = np.array([
-        [-1.0 / t1, 0.0, 0.0, 0.0],
-        [stiff * c.pump_gain, -stiff * c.leakage, -stiff * c.displacement, 0.0],
-        [0.0, c.displacement / c.inertia, -c.damping / c.inertia, 0.0],
-        [0.0, 0.0, 1.0, 0.0],
-    ])
-    B = np.array([[1.0 / t1], [0.0], [0.0], [0.0]])
+    n = p.motor.motors_installed if healthy_motors is None else healthy_motors
+    _coefficients(p, healthy_motors, leakage=True)  # validates the motor count
+    c = only_viscous_friction(without_pressure_limiter(plant_constants(p)))
+    A, b = plant_jacobian(c, p.total_displacement_m3_per_rad(n))
+    B = b.reshape(4, 1)
     C = np.array([
         [0.0, 0.0, 0.0, 1.0],
         [0.0, 0.0, 1.0, 0.0],

@@ -3,16 +3,18 @@
 The plant (slewing.plant) linearised about rest (omega = 0) at a pressure p0 has, in the
 coordinates (alpha, p, omega), the Jacobian
 
-    [ -1/T1                0                  0                          ]
-    [ (beta/V0) n_p k_p   -(beta/V0) C_t     -(beta/V0) D_M              ]
-    [  0                   D_M / J           -(B_M + C_f |p0| D_M/w_s)/J ]
+    [ -1/T1                0                  0                                ]
+    [ (beta/V0) n_p k_p   -(beta/V0) C_t     -(beta/V0) D_M                    ]
+    [  0                   D_M / J           -(B_M + (C_f |p0| D_M + T_c)/w_s)/J ]
 
-(theta_M only integrates omega: eigenvalue 0). The (p, omega) block is the hydraulic pressure
-mode with natural frequency w_h = sqrt(beta D_M^2 / (V0 J)) (Merritt, Hydraulic Control
-Systems, 1967, sec. 6.4). A one-step method with amplification R(z) is stable for the mode when
-|R(lambda h)| <= 1; for explicit Euler R(z) = 1 + z, which is > 1 on the whole imaginary axis, so a
-lightly damped pressure mode is always unstable with explicit Euler; for classical RK4,
-R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24, stable up to |z| ~ 2.8 along the imaginary axis.
+(theta_M only integrates omega: eigenvalue 0; T_c is the constant friction torque). It is
+computed, not typed in: slewing.linearization differentiates plant.derivatives. The (p, omega)
+block is the hydraulic pressure mode with natural frequency w_h = sqrt(beta D_M^2 / (V0 J))
+(Merritt, Hydraulic Control Systems, 1967, sec. 6.4). A one-step method with amplification
+R(z) is stable for the mode when |R(lambda h)| <= 1; for explicit Euler R(z) = 1 + z, which is
+> 1 on the whole imaginary axis, so a lightly damped pressure mode is always unstable with
+explicit Euler; for classical RK4, R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24, stable up to
+|z| ~ 2.8 along the imaginary axis.
 docs/numerics.md gives the numbers for the shipped sets.
 """
 
@@ -24,6 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from azimuthsim.params.schema import SlewingParams
+from azimuthsim.slewing.linearization import plant_jacobian, without_pressure_limiter
+from azimuthsim.slewing.plant import plant_constants
 
 # Accuracy margin for the recommended substep: |lambda| h <= this (phase error of RK4 ~ z^5/120).
 ACCURACY_Z = 1.0
@@ -31,32 +35,22 @@ ACCURACY_Z = 1.0
 
 def jacobian(p: SlewingParams, pressure_Pa: float, healthy_motors: int | None = None,
              *, limiter_active: bool = False) -> np.ndarray:
-    """Jacobian of (alpha, p, omega) at rest and pressure ``pressure_Pa`` (module docstring).
+    """Jacobian of (alpha, p, omega) at rest and pressure ``pressure_Pa``: the (alpha, p, omega)
+    block of :func:`azimuthsim.slewing.linearization.plant_jacobian` of the plant without its
+    pressure limiter (the limiter not yet acting). The module docstring writes it out
+    (tests/test_numerics.py checks the two agree); with a constant friction torque T_c the
+    motor row's friction slope is (B_M + (C_f |p0| D_M + T_c) / w_s) / J.
 
     With ``limiter_active`` the pressure is held at the limit (dp/dt = 0): its row is zero and
     the motor row keeps only the friction slope there.
     """
     n = p.motor.motors_installed if healthy_motors is None else healthy_motors
-    D = p.total_displacement_m3_per_rad(n)
-    c = p.circuit
-    m = p.motor
-    stiff = c.bulk_modulus_Pa / c.chamber_volume_m3
-    friction_slope = m.coulomb_friction_coefficient * abs(pressure_Pa) * D / (
-        m.friction_smoothing_speed_rad_per_s
-    )
-    pressure_row = (
-        [0.0, 0.0, 0.0] if limiter_active
-        else [stiff * p.pump_gain_m3_per_s_per_rad,
-              -stiff * c.leakage_coefficient_m3_per_s_per_Pa, -stiff * D]
-    )
-    return np.array(
-        [
-            [-1.0 / p.pump.swash_time_constant_s, 0.0, 0.0],
-            pressure_row,
-            [0.0, D / m.shaft_inertia_kg_m2,
-             -(m.viscous_damping_Nm_s_per_rad + friction_slope) / m.shaft_inertia_kg_m2],
-        ]
-    )
+    c = without_pressure_limiter(plant_constants(p))
+    A, _ = plant_jacobian(c, p.total_displacement_m3_per_rad(n), pressure_Pa=pressure_Pa)
+    J = A[:3, :3].copy()
+    if limiter_active:
+        J[1, :] = 0.0
+    return J
 
 
 def eigenvalues(p: SlewingParams, healthy_motors: int | None = None) -> np.ndarray:
