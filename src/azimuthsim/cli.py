@@ -262,11 +262,16 @@ SlewingParamsOpt = Annotated[
 ]
 
 
-def _check_dp_args(duration_s: float | None, out: Path) -> None:
+def _check_dp_args(duration_s: float | None, out: Path, slewing_params: str | None) -> None:
+    """The DP commands' options that can be refused before anything runs."""
     if duration_s is not None:
         finite("--duration-s", duration_s)
     if out.exists() and not out.is_dir():
         fail(f"--out {out} exists and is not a directory")
+    if slewing_params is not None:
+        from azimuthsim.params import load_params
+
+        load_params(slewing_params)
 
 
 @app.command()
@@ -289,11 +294,7 @@ def dp(
     slewing_params: SlewingParamsOpt = None,
 ) -> None:
     """Run a DP scenario: vessel, environment, DP controller, allocation, thrusters."""
-    _check_dp_args(duration_s, out)
-    if slewing_params is not None:
-        from azimuthsim.params import load_params
-
-        load_params(slewing_params)  # refused before anything runs
+    _check_dp_args(duration_s, out, slewing_params)
     from azimuthsim.dp.metrics import dp_metrics
     from azimuthsim.dp.scenario import load_scenario
     from azimuthsim.dp.simulator import simulate_dp
@@ -326,11 +327,7 @@ def dp_compare(
     slewing_params: SlewingParamsOpt = None,
 ) -> None:
     """Compare ideal/pinv, hydraulic/pinv, hydraulic/qp and hydraulic/qp-slew on a scenario."""
-    _check_dp_args(duration_s, out)
-    if slewing_params is not None:
-        from azimuthsim.params import load_params
-
-        load_params(slewing_params)  # refused before anything runs
+    _check_dp_args(duration_s, out, slewing_params)
     from azimuthsim.dp.scenario import load_scenario
     from azimuthsim.reports.dp import COMPARE_CONFIGS, compare_runs, comparison_outputs
 
