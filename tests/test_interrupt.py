@@ -64,10 +64,10 @@ def test_ctrl_c_stops_a_dp_run_with_exit_130_and_no_files(tmp_path: Path, alloca
     out = tmp_path / "run"
     exe = Path(sys.executable).with_name("azimuthsim")
     proc = subprocess.Popen([str(exe), "dp", "--scenario", "weather-reversal", "--allocator",
-                             allocator, "--duration-s", "10800", "--out", str(out)],
+                             allocator, "--duration-s", "36000", "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(6.0)  # started (imports, compiled kernels from the cache) and simulating
-    assert proc.poll() is None, "the 3 h run ended before the interrupt"
+    assert proc.poll() is None, "the 10 h run ended before the interrupt"
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 130, (stdout, stderr)
