@@ -13,7 +13,6 @@ Synchronous mode is T_out = T_in (both loops every tick); asynchronous is T_out 
 
 from __future__ import annotations
 
-from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -25,15 +24,9 @@ from azimuthsim.params.schema import SlewingParams
 from azimuthsim.slewing.plant import (
     PlantConstants,
     PlantState,
-    flows,
-    is_finite,
     plant_constants,
-    rk4_advance,
 )
 from azimuthsim.slewing.slewing_system import (
-    OuterCommand,
-    inner_update,
-    outer_update,
     swash_limit,
 )
 from azimuthsim.slewing.stability import rk4_stability_report
@@ -118,9 +111,10 @@ ENGINES = ("python", "compiled")
 def simulate_step(p: SlewingParams, s: StepScenario, *, engine: str = "python") -> SlewingRun:
     """Run a setpoint step.
 
-    ``engine`` "python" runs the readable loop (:func:`simulate`); "compiled" runs the same loop
-    as one numba kernel (slewing.kernels.step_kernel) over the same ``@jitable`` element
-    functions, and returns the same run (to rounding; tests/test_kernels.py).
+    ``engine`` "python" runs the readable loop (:func:`simulate`: slewing.kernels.step_loop as
+    Python); "compiled" runs numba's compilation of the same function
+    (slewing.kernels.step_loop_compiled), and returns the same run (to rounding;
+    tests/test_kernels.py).
     """
     if engine == "python":
         return simulate(p, s, lambda _t: s.target_rad)
@@ -154,29 +148,9 @@ def _setup(p: SlewingParams, s: StepScenario) -> _Setup:
 
 
 def _simulate_step_compiled(p: SlewingParams, s: StepScenario) -> SlewingRun:
-    from azimuthsim.slewing.kernels import step_kernel
-    from azimuthsim.slewing.pd_controller import gain_sets
+    from azimuthsim.slewing.kernels import step_loop_compiled
 
-    clock, n_ticks, n_motors, c, disp, k_gear, h = _setup(p, s)
-    near, far = gain_sets(p.controller)
-    rows = n_ticks + 1
-    out = np.empty((8, rows))
-    x0 = np.array([0.0, 0.0, 0.0, k_gear * s.initial_azimuth_rad])
-    x_end = np.empty(4)
-    stop = step_kernel(
-        x0, float(s.target_rad), bool(s.optimize), k_gear, p.controller.schedule_threshold_rad,
-        near, far, swash_limit(p, n_motors), float(s.load_torque_Nm), disp, c, h,
-        p.numerics.substeps, clock.ratio, n_ticks, speed_bound(p, n_motors), out, x_end,
-        s.command_delay_periods,
-    )
-    if stop != n_ticks:
-        x = PlantState(*(float(v) for v in x_end))
-        raise DivergenceError(diagnose(p, x, clock.time_s(stop + 1), h))
-    # clock.time_s(k) = k * T_ns / 1e9, vectorised: exact int64 products, one rounding each
-    time_s = np.arange(rows, dtype=np.int64) * clock.inner_period_ns / NS_PER_S
-    th, w, q, pr, _swash, ad, db, tg = out
-    return _run_from_columns(p, disp, time_s, np.full(rows, float(s.target_rad)), th, w, q, pr,
-                             ad, db, tg)
+    return _drive(p, s, lambda _t: s.target_rad, step_loop_compiled, None)
 
 
 def _run_from_columns(
@@ -206,54 +180,40 @@ def simulate(p: SlewingParams, s: StepScenario, setpoint: Setpoint,
              advance: Advance | None = None) -> SlewingRun:
     """Run the two-rate loop with a time-varying setpoint theta_d(t) [rad].
 
-    ``advance`` integrates the plant over one inner period with the inputs held; the default is
-    RK4 with ``numerics.substeps`` (slewing.plant.rk4_advance). The DOP853 reference
-    (analysis.reference) passes its own, so both run this one loop.
+    The loop is ``slewing.kernels.step_loop`` run as Python (the compiled engine runs numba's
+    compilation of the same function). ``advance`` integrates the plant over one inner period
+    with the inputs held; the default is the set's integrator with ``numerics.substeps``
+    (slewing.plant.rk4_advance). The DOP853 reference (analysis.reference) passes its own, so
+    the reference, too, runs this one loop.
     """
-    clock, n_ticks, n_motors, c, disp, k_gear, h = _setup(p, s)
-    substeps = p.numerics.substeps
-    bound = speed_bound(p, n_motors)
-    alpha_max = swash_limit(p, n_motors)
-    if advance is None:
-        def advance(x: PlantState, u: float, tl: float, d: float, _t: float, dt: float
-                    ) -> PlantState:
-            return rk4_advance(x, u, tl, d, c, dt, substeps)
+    from azimuthsim.slewing.kernels import step_loop
 
+    return _drive(p, s, setpoint, step_loop, advance)
+
+
+def _drive(p: SlewingParams, s: StepScenario, setpoint: Setpoint, loop: Callable[..., int],
+           advance: Advance | None) -> SlewingRun:
+    """Set up, run ``loop`` (step_loop as Python or compiled) and turn its rows into a run."""
+    from azimuthsim.slewing.pd_controller import gain_sets
+
+    clock, n_ticks, n_motors, c, disp, k_gear, _h = _setup(p, s)
+    near, far = gain_sets(p.controller)
     rows = n_ticks + 1
-    out = {name: np.empty(rows) for name in (
-        "t", "sp", "th", "w", "q", "p", "a", "ad", "db", "tg")}
-    x = PlantState(0.0, 0.0, 0.0, k_gear * s.initial_azimuth_rad)
-    command = None
-    delayed: deque[OuterCommand] = deque()  # commands computed, not yet in use
-    for k in range(rows):
-        t = clock.time_s(k)
-        sp = setpoint(t)
-        if command is None or clock.outer_due(k):
-            fresh = outer_update(sp, x.motor_angle_rad, s.optimize, p)
-            delayed.append(fresh)
-            if command is None:
-                command = fresh  # the first command is in place from t = 0 in any case
-            if len(delayed) > s.command_delay_periods:
-                command = delayed.popleft()
-        alpha_d = inner_update(command, x.motor_angle_rad, x.motor_speed_rad_per_s, alpha_max)
-        f = flows(x.swash_rad, x.pressure_Pa, x.motor_speed_rad_per_s, disp, c)
-        out["t"][k] = t
-        out["sp"][k] = sp
-        out["th"][k] = x.motor_angle_rad
-        out["w"][k] = x.motor_speed_rad_per_s
-        out["q"][k] = f.pump_delivery_m3_per_s
-        out["p"][k] = x.pressure_Pa
-        out["a"][k] = x.swash_rad
-        out["ad"][k] = alpha_d
-        out["db"][k] = command.delta_beta_rad
-        out["tg"][k] = command.motor_angle_target_rad
-        if k == n_ticks:
-            break
-        x = advance(x, alpha_d, s.load_torque_Nm, disp, t, h)
-        if not is_finite(x) or abs(x.motor_speed_rad_per_s) > bound:
-            raise DivergenceError(diagnose(p, x, clock.time_s(k + 1), h))
-    return _run_from_columns(p, disp, out["t"], out["sp"], out["th"], out["w"], out["q"],
-                             out["p"], out["ad"], out["db"], out["tg"])
+    # clock.time_s(k) = k * T_ns / 1e9, vectorised: exact int64 products, one rounding each
+    time_s = np.arange(rows, dtype=np.int64) * clock.inner_period_ns / NS_PER_S
+    sp = np.array([setpoint(float(t)) for t in time_s])
+    out = np.empty((8, rows))
+    x = np.array([0.0, 0.0, 0.0, k_gear * s.initial_azimuth_rad])
+    args = (sp, bool(s.optimize), k_gear, p.controller.schedule_threshold_rad, near, far,
+            swash_limit(p, n_motors), float(s.load_torque_Nm), disp, c, clock.inner_period_ns,
+            p.numerics.substeps, clock.ratio, n_ticks, speed_bound(p, n_motors),
+            s.command_delay_periods, x, out)
+    stop = loop(*args) if advance is None else loop(*args, advance)
+    if stop != n_ticks:
+        raise DivergenceError(diagnose(p, PlantState(*(float(v) for v in x)),
+                                       clock.time_s(stop + 1), clock.inner_period_s))
+    th, w, q, pr, _swash, ad, db, tg = out
+    return _run_from_columns(p, disp, time_s, sp, th, w, q, pr, ad, db, tg)
 
 
 def diagnose(p: SlewingParams, x: PlantState, t_s: float, period_s: float) -> str:

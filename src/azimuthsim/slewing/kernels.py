@@ -5,8 +5,9 @@ Every equation the kernels evaluate is an ``@jitable`` function of the readable 
 slewing_system): numba compiles that very source. The kernels only hold the loops and the
 array bookkeeping:
 
-* :func:`step_kernel`: the two-rate loop of ``cosim.scheduler.simulate`` for one thruster and a
-  constant setpoint, in the same tick order (docs/architecture.md), filling preallocated arrays.
+* :func:`step_loop`: the two-rate loop of one thruster (docs/architecture.md's tick order),
+  filling preallocated arrays; ``cosim.scheduler.simulate`` runs it as Python, and
+  :data:`step_loop_compiled` is numba's compilation of the same function.
 
 (The batch kernel of N independent thrusters, which nothing in the package calls, lives in
 ``benchmarks/batch_kernel.py``.)
@@ -24,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from azimuthsim.jit import cached_kernel
+from azimuthsim.jit import cached_kernel, jitable
 from azimuthsim.slewing.pd_controller import Gains, swash_command
 from azimuthsim.slewing.plant import (
     PlantConstants,
@@ -45,31 +46,39 @@ assumptions: the divergence checks must still see NaN. The kernels' results ther
 from the readable path's in the last bits only (tests/test_kernels.py bounds it)."""
 
 
-def step_kernel(
-    x0: np.ndarray, setpoint_rad: float, optimize: bool, gear_ratio: float,
-    threshold_rad: float, near: Gains, far: Gains, swash_limit_rad: float,
-    load_torque_Nm: float, displacement_m3_per_rad: float, c: PlantConstants, period_s: float,
-    substeps: int, ratio: int, n_ticks: int, speed_bound_rad_per_s: float, out: np.ndarray,
-    x_end: np.ndarray, command_delay_periods: int,
+@jitable
+def step_loop(
+    setpoint_rad: np.ndarray, optimize: bool, gear_ratio: float, threshold_rad: float,
+    near: Gains, far: Gains, swash_limit_rad: float, load_torque_Nm: float,
+    displacement_m3_per_rad: float, c: PlantConstants, inner_period_ns: int, substeps: int,
+    ratio: int, n_ticks: int, speed_bound_rad_per_s: float, command_delay_periods: int,
+    x: np.ndarray, out: np.ndarray, advance: Any = None,
 ) -> int:
-    """Two-rate loop of ``scheduler.simulate`` with a constant setpoint; fills ``out``.
+    """The two-rate loop of one thruster over ticks k = 0 .. n_ticks, in the tick order of
+    docs/architecture.md; the one schedule of ``cosim.scheduler.simulate_step`` (both engines:
+    run as Python, or compiled as :func:`step_loop_compiled`) and of the DOP853 reference.
 
-    ``out`` has shape (8, n_ticks + 1): rows theta_M, omega_M, Q_pump, p, alpha, alpha_d,
-    delta_beta, motor-angle target. Returns n_ticks when the run completes, or the tick k whose
-    advance left the physical region (then ``x_end`` holds the state at t_{k+1} and rows
-    0..k of ``out`` are filled); ``x_end`` is the last state either way.
+    ``setpoint_rad[k]`` is the setpoint at t_k (read on outer ticks). ``x`` is the state
+    (alpha, p, omega_M, theta_M) at t = 0 and, on return, the last state computed. ``out`` of
+    shape (8, n_ticks + 1) receives per tick theta_M, omega_M, Q_pump, p, alpha, alpha_d,
+    delta_beta and the motor-angle target. ``advance(state, alpha_d, T_L, D_M, t_k, h)``
+    replaces ``plant.rk4_advance`` (the reference's DOP853; Python only: numba prunes the branch
+    when it is None). Returns n_ticks when the run completes, or the tick k whose advance left
+    the physical region (``x`` then holds the state at t_{k+1}, rows 0..k of ``out`` are filled).
+
+    Commands: outer tick j computes command j; the inner loop uses command
+    max(j - command_delay_periods, 0) (StepScenario.command_delay_periods).
     """
-    x = PlantState(x0[0], x0[1], x0[2], x0[3])
-    command = outer_command(setpoint_rad, x.motor_angle_rad, optimize, gear_ratio,
-                            threshold_rad, near, far)
-    # every outer update's command, so that outer tick j can use the one of j - delay
-    # (StepScenario.command_delay_periods; delay 0: its own)
+    h = inner_period_ns / 1e9
+    state = PlantState(x[0], x[1], x[2], x[3])
     history = np.empty((n_ticks // ratio + 1, 4))
+    command = outer_command(setpoint_rad[0], state.motor_angle_rad, optimize, gear_ratio,
+                            threshold_rad, near, far)
     for k in range(n_ticks + 1):
         # 1. sample; 2. outer loop when due (always at k = 0); 3. inner PD; record row k
         if k % ratio == 0:
             j = k // ratio
-            fresh = outer_command(setpoint_rad, x.motor_angle_rad, optimize, gear_ratio,
+            fresh = outer_command(setpoint_rad[k], state.motor_angle_rad, optimize, gear_ratio,
                                   threshold_rad, near, far)
             history[j, 0] = fresh.motor_angle_target_rad
             history[j, 1] = fresh.delta_beta_rad
@@ -78,37 +87,38 @@ def step_kernel(
             i = max(j - command_delay_periods, 0)
             command = OuterCommand(history[i, 0], history[i, 1],
                                    Gains(history[i, 2], history[i, 3]))
-        alpha_d = swash_command(command.motor_angle_target_rad, x.motor_angle_rad,
-                                x.motor_speed_rad_per_s, command.gains, swash_limit_rad)
-        f = flows(x.swash_rad, x.pressure_Pa, x.motor_speed_rad_per_s,
+        alpha_d = swash_command(command.motor_angle_target_rad, state.motor_angle_rad,
+                                state.motor_speed_rad_per_s, command.gains, swash_limit_rad)
+        f = flows(state.swash_rad, state.pressure_Pa, state.motor_speed_rad_per_s,
                   displacement_m3_per_rad, c)
-        out[0, k] = x.motor_angle_rad
-        out[1, k] = x.motor_speed_rad_per_s
+        out[0, k] = state.motor_angle_rad
+        out[1, k] = state.motor_speed_rad_per_s
         out[2, k] = f.pump_delivery_m3_per_s
-        out[3, k] = x.pressure_Pa
-        out[4, k] = x.swash_rad
+        out[3, k] = state.pressure_Pa
+        out[4, k] = state.swash_rad
         out[5, k] = alpha_d
         out[6, k] = command.delta_beta_rad
         out[7, k] = command.motor_angle_target_rad
-        x_end[0] = x.swash_rad
-        x_end[1] = x.pressure_Pa
-        x_end[2] = x.motor_speed_rad_per_s
-        x_end[3] = x.motor_angle_rad
         if k == n_ticks:
             break
-        # 4. advance the plant with the held inputs
-        x = rk4_advance(x, alpha_d, load_torque_Nm, displacement_m3_per_rad, c, period_s,
-                        substeps)
-        if not (math.isfinite(x.swash_rad) and math.isfinite(x.pressure_Pa)
-                and math.isfinite(x.motor_speed_rad_per_s)
-                and math.isfinite(x.motor_angle_rad)) \
-                or abs(x.motor_speed_rad_per_s) > speed_bound_rad_per_s:
-            x_end[0] = x.swash_rad
-            x_end[1] = x.pressure_Pa
-            x_end[2] = x.motor_speed_rad_per_s
-            x_end[3] = x.motor_angle_rad
+        # 4. advance the plant with the held inputs; stop where it leaves the physical region
+        if advance is None:
+            state = rk4_advance(state, alpha_d, load_torque_Nm, displacement_m3_per_rad, c, h,
+                                substeps)
+        else:
+            state = advance(state, alpha_d, load_torque_Nm, displacement_m3_per_rad,
+                            k * inner_period_ns / 1e9, h)
+        x[0] = state.swash_rad
+        x[1] = state.pressure_Pa
+        x[2] = state.motor_speed_rad_per_s
+        x[3] = state.motor_angle_rad
+        if not (math.isfinite(state.swash_rad) and math.isfinite(state.pressure_Pa)
+                and math.isfinite(state.motor_speed_rad_per_s)
+                and math.isfinite(state.motor_angle_rad)) \
+                or abs(state.motor_speed_rad_per_s) > speed_bound_rad_per_s:
             return k
     return n_ticks
 
 
-step_kernel = cached_kernel(step_kernel, **KERNEL_OPTIONS)
+step_loop_compiled = cached_kernel(step_loop, **KERNEL_OPTIONS)
+"""numba's compilation of :func:`step_loop` (``advance`` left out: None)."""
