@@ -207,7 +207,7 @@ def _drive(p: SlewingParams, s: StepScenario, setpoint: Setpoint, loop: Callable
     args = (sp, bool(s.optimize), k_gear, p.controller.schedule_threshold_rad, near, far,
             swash_limit(p, n_motors), float(s.load_torque_Nm), disp, c, clock.inner_period_ns,
             p.numerics.substeps, clock.ratio, n_ticks, speed_bound(p, n_motors),
-            s.command_delay_periods, x, out)
+            s.command_delay_periods, x, out, 0, np.full(4, np.nan), True, True)
     stop = loop(*args) if advance is None else loop(*args, advance)
     if stop != n_ticks:
         raise DivergenceError(diagnose(p, PlantState(*(float(v) for v in x)),

@@ -1,10 +1,10 @@
 """What the two FMUs compute, free of any FMI library (``slaves.py`` wraps it for pythonfmu).
 
-Nothing here is new physics or a new controller: the thruster calls
-``slewing.slewing_system.outer_update`` / ``inner_update`` (eqs. 10-14, 11, 12),
-``slewing.plant.rk4_advance`` (eqs. 2, 3, 6, 16, 17 with RK4 substeps) and
-``slewing.gear`` (eqs. 14, 15); the controller calls ``outer_update``. Only the bookkeeping of an
-FMU lives here: integer ticks, checking what a host hands in, and the outputs.
+Nothing here is new physics, a new controller or a new loop: a communication step of the
+thruster is one call of ``slewing.kernels.step_loop`` (the schedule of ``simulate_step``: eqs.
+10-14, 11, 12, then the set's integrator over eqs. 2, 3, 6, 16, 17), and the controller calls
+``outer_update``. Only the bookkeeping of an FMU lives here: integer ticks, checking what a host
+hands in, and the outputs.
 
 Thruster, one communication step ``[t, t + n T_in)``: ``n`` inner ticks k, each in the order of
 the native scheduler (docs/architecture.md, "Tick-by-tick order"):
@@ -32,19 +32,24 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import numpy as np
+
 from azimuthsim.cosim.scheduler import diagnose, speed_bound
 from azimuthsim.errors import DivergenceError, InputError, TimingError, finite_number
 from azimuthsim.params.schema import SlewingParams
 from azimuthsim.slewing.gear import azimuth_from_motor_angle, motor_angle_from_azimuth
-from azimuthsim.slewing.pd_controller import Gains
-from azimuthsim.slewing.plant import PlantState, flows, is_finite, plant_constants, rk4_advance
+from azimuthsim.slewing.kernels import step_loop
+from azimuthsim.slewing.pd_controller import Gains, gain_sets
+from azimuthsim.slewing.plant import PlantState, flows, plant_constants
 from azimuthsim.slewing.slewing_system import (
     OuterCommand,
-    inner_update,
     outer_update,
     swash_limit,
 )
 from azimuthsim.timing import NS_PER_S, Clock, seconds_to_ns
+
+_NO_ROWS = np.empty((8, 0))
+"""The step loop's record, unused by the FMU (it reports the state at communication points)."""
 
 # A host's communication point may differ from k * T by float rounding (t is a double); 1 us is
 # 1e-4 of the 10 ms inner period and 1e7 times the rounding of t = 1e4 s.
@@ -223,27 +228,31 @@ class ThrusterCore:
         check_time(current_time_s, self.time_ns)
         u = self.check_inputs(inputs)
         disp = p.total_displacement_m3_per_rad(u.healthy_motors)
-        bound = speed_bound(p, u.healthy_motors)
-        h = clock.inner_period_s
-        alpha_max = swash_limit(p, u.healthy_motors)
-        x, command = self.state, self.command
-        for i in range(n):
-            k = self.tick + i
-            if cfg.external_outer_loop:
-                # delta_beta is the controller's output; inner_update uses phi* and the gains only
-                command = OuterCommand(u.motor_angle_target_rad, math.nan,
-                                       Gains(u.kp_rad_per_rad, u.kd_rad_s_per_rad))
-            elif command is None or clock.outer_due(k):
-                command = outer_update(u.azimuth_setpoint_rad, x.motor_angle_rad, cfg.optimize,
-                                       p)
-            alpha_d = inner_update(command, x.motor_angle_rad, x.motor_speed_rad_per_s, alpha_max)
-            x = rk4_advance(x, alpha_d, u.load_torque_Nm, disp, self.constants, h,
-                            p.numerics.substeps)
-            if not is_finite(x) or abs(x.motor_speed_rad_per_s) > bound:
-                t_s = (self.time_ns + (i + 1) * clock.inner_period_ns) / NS_PER_S
-                self.diverged = diagnose(p, x, t_s, h)
-                raise DivergenceError(self.diverged)
-        self.state, self.command = x, command
+        near, far = gain_sets(p.controller)
+        command: OuterCommand | None = self.command
+        if cfg.external_outer_loop:
+            # delta_beta is the controller's output; the inner loop uses phi* and the gains only
+            command = OuterCommand(u.motor_angle_target_rad, math.nan,
+                                   Gains(u.kp_rad_per_rad, u.kd_rad_s_per_rad))
+        held = (np.full(4, math.nan) if command is None else
+                np.array([command.motor_angle_target_rad, command.delta_beta_rad,
+                          command.gains.kp_rad_per_rad, command.gains.kd_rad_s_per_rad]))
+        x = np.array(self.state, dtype=float)
+        stop = step_loop(
+            np.full(n + 1, u.azimuth_setpoint_rad), cfg.optimize, p.motor.gear_ratio,
+            p.controller.schedule_threshold_rad, near, far, swash_limit(p, u.healthy_motors),
+            u.load_torque_Nm, disp, self.constants, clock.inner_period_ns, p.numerics.substeps,
+            clock.ratio, n, speed_bound(p, u.healthy_motors), 0, x, _NO_ROWS, self.tick, held,
+            not cfg.external_outer_loop, False)
+        if stop != n:
+            t_s = (self.time_ns + (stop + 1) * clock.inner_period_ns) / NS_PER_S
+            self.diverged = diagnose(p, PlantState(*(float(v) for v in x)), t_s,
+                                     clock.inner_period_s)
+            raise DivergenceError(self.diverged)
+        x_new = PlantState(*(float(v) for v in x))
+        self.state = x_new
+        self.command = OuterCommand(float(held[0]), float(held[1]),
+                                    Gains(float(held[2]), float(held[3])))
         self.tick += n
         self.healthy_motors = u.healthy_motors
 

@@ -52,53 +52,65 @@ def step_loop(
     near: Gains, far: Gains, swash_limit_rad: float, load_torque_Nm: float,
     displacement_m3_per_rad: float, c: PlantConstants, inner_period_ns: int, substeps: int,
     ratio: int, n_ticks: int, speed_bound_rad_per_s: float, command_delay_periods: int,
-    x: np.ndarray, out: np.ndarray, advance: Any = None,
+    x: np.ndarray, out: np.ndarray, first_tick: int, command: np.ndarray, outer_updates: bool,
+    record: bool, advance: Any = None,
 ) -> int:
     """The two-rate loop of one thruster over ticks k = 0 .. n_ticks, in the tick order of
-    docs/architecture.md; the one schedule of ``cosim.scheduler.simulate_step`` (both engines:
-    run as Python, or compiled as :func:`step_loop_compiled`) and of the DOP853 reference.
+    docs/architecture.md: the one schedule of ``cosim.scheduler.simulate_step`` (both engines:
+    run as Python, or compiled as :data:`step_loop_compiled`), of the DOP853 reference and of
+    the thruster FMU (``fmu.core.ThrusterCore.step``, one communication step per call).
 
-    ``setpoint_rad[k]`` is the setpoint at t_k (read on outer ticks). ``x`` is the state
-    (alpha, p, omega_M, theta_M) at t = 0 and, on return, the last state computed. ``out`` of
-    shape (8, n_ticks + 1) receives per tick theta_M, omega_M, Q_pump, p, alpha, alpha_d,
-    delta_beta and the motor-angle target. ``advance(state, alpha_d, T_L, D_M, t_k, h)``
-    replaces ``plant.rk4_advance`` (the reference's DOP853; Python only: numba prunes the branch
-    when it is None). Returns n_ticks when the run completes, or the tick k whose advance left
-    the physical region (``x`` then holds the state at t_{k+1}, rows 0..k of ``out`` are filled).
+    Tick k is the absolute tick ``first_tick + k``; the outer loop is due when that is a
+    multiple of ``ratio`` (or when ``command`` holds no command yet, NaN), and only with
+    ``outer_updates`` (False: the command comes from outside, the FMU's external outer loop).
+    ``setpoint_rad[k]`` is the setpoint at tick k. ``command`` (motor-angle target, delta_beta,
+    kp, kd) is the held command on entry and on return. ``x`` is the state (alpha, p, omega_M,
+    theta_M) on entry and the last state computed on return. With ``record``, ``out`` of shape
+    (8, n_ticks + 1) receives per tick theta_M, omega_M, Q_pump, p, alpha, alpha_d, delta_beta
+    and the motor-angle target (row n_ticks: the state after the last advance and the commands
+    computed there, never applied). ``advance(state, alpha_d, T_L, D_M, t_k, h)`` replaces
+    ``plant.rk4_advance`` (the reference's DOP853; Python only: numba prunes the branch when
+    it is None). Returns n_ticks when the run completes, or the tick k whose advance left the
+    physical region (``x`` then holds the state at tick k + 1).
 
-    Commands: outer tick j computes command j; the inner loop uses command
-    max(j - command_delay_periods, 0) (StepScenario.command_delay_periods).
+    Commands: outer tick j (counted from ``first_tick`` = 0) computes command j; the inner loop
+    uses command max(j - command_delay_periods, 0) (StepScenario.command_delay_periods; a delay
+    needs ``first_tick`` = 0, one call for the whole run).
     """
     h = inner_period_ns / 1e9
     state = PlantState(x[0], x[1], x[2], x[3])
-    history = np.empty((n_ticks // ratio + 1, 4))
-    command = outer_command(setpoint_rad[0], state.motor_angle_rad, optimize, gear_ratio,
-                            threshold_rad, near, far)
+    history = np.empty((n_ticks // ratio + 1 if command_delay_periods > 0 else 1, 4))
+    held = OuterCommand(command[0], command[1], Gains(command[2], command[3]))
     for k in range(n_ticks + 1):
-        # 1. sample; 2. outer loop when due (always at k = 0); 3. inner PD; record row k
-        if k % ratio == 0:
-            j = k // ratio
+        # 1. sample; 2. outer loop when due (always at t = 0); 3. inner PD; record row k
+        if outer_updates and ((first_tick + k) % ratio == 0
+                              or math.isnan(held.motor_angle_target_rad)):
             fresh = outer_command(setpoint_rad[k], state.motor_angle_rad, optimize, gear_ratio,
                                   threshold_rad, near, far)
-            history[j, 0] = fresh.motor_angle_target_rad
-            history[j, 1] = fresh.delta_beta_rad
-            history[j, 2] = fresh.gains.kp_rad_per_rad
-            history[j, 3] = fresh.gains.kd_rad_s_per_rad
-            i = max(j - command_delay_periods, 0)
-            command = OuterCommand(history[i, 0], history[i, 1],
-                                   Gains(history[i, 2], history[i, 3]))
-        alpha_d = swash_command(command.motor_angle_target_rad, state.motor_angle_rad,
-                                state.motor_speed_rad_per_s, command.gains, swash_limit_rad)
-        f = flows(state.swash_rad, state.pressure_Pa, state.motor_speed_rad_per_s,
-                  displacement_m3_per_rad, c)
-        out[0, k] = state.motor_angle_rad
-        out[1, k] = state.motor_speed_rad_per_s
-        out[2, k] = f.pump_delivery_m3_per_s
-        out[3, k] = state.pressure_Pa
-        out[4, k] = state.swash_rad
-        out[5, k] = alpha_d
-        out[6, k] = command.delta_beta_rad
-        out[7, k] = command.motor_angle_target_rad
+            if command_delay_periods == 0:
+                held = fresh
+            else:
+                j = k // ratio
+                history[j, 0] = fresh.motor_angle_target_rad
+                history[j, 1] = fresh.delta_beta_rad
+                history[j, 2] = fresh.gains.kp_rad_per_rad
+                history[j, 3] = fresh.gains.kd_rad_s_per_rad
+                i = max(j - command_delay_periods, 0)
+                held = OuterCommand(history[i, 0], history[i, 1],
+                                    Gains(history[i, 2], history[i, 3]))
+        alpha_d = swash_command(held.motor_angle_target_rad, state.motor_angle_rad,
+                                state.motor_speed_rad_per_s, held.gains, swash_limit_rad)
+        if record:
+            f = flows(state.swash_rad, state.pressure_Pa, state.motor_speed_rad_per_s,
+                      displacement_m3_per_rad, c)
+            out[0, k] = state.motor_angle_rad
+            out[1, k] = state.motor_speed_rad_per_s
+            out[2, k] = f.pump_delivery_m3_per_s
+            out[3, k] = state.pressure_Pa
+            out[4, k] = state.swash_rad
+            out[5, k] = alpha_d
+            out[6, k] = held.delta_beta_rad
+            out[7, k] = held.motor_angle_target_rad
         if k == n_ticks:
             break
         # 4. advance the plant with the held inputs; stop where it leaves the physical region
@@ -117,6 +129,10 @@ def step_loop(
                 and math.isfinite(state.motor_angle_rad)) \
                 or abs(state.motor_speed_rad_per_s) > speed_bound_rad_per_s:
             return k
+    command[0] = held.motor_angle_target_rad
+    command[1] = held.delta_beta_rad
+    command[2] = held.gains.kp_rad_per_rad
+    command[3] = held.gains.kd_rad_s_per_rad
     return n_ticks
 
 
