@@ -7,7 +7,7 @@
 Slewing, one thruster, the 180 deg manoeuvre of the paper (default substeps): control ticks per
 second of the readable pure-Python path, against scipy solve_ivp DOP853 at rtol 1e-10 of the same
 equations (the numerics check's reference), and of the compiled path (``engine="compiled"``,
-the numba kernel slewing.kernels.step_kernel, timed after a warm-up call so that compilation
+the numba kernel slewing.kernels.step_loop_compiled, timed after a warm-up call so that compilation
 is not counted).
 
 Batch: N independent thrusters advanced by one inner period (RK4, default substeps of the
