@@ -27,6 +27,7 @@ from azimuthsim.slewing.plant import (
     plant_constants,
 )
 from azimuthsim.slewing.slewing_system import (
+    slewing_outputs,
     swash_limit,
 )
 from azimuthsim.slewing.stability import rk4_stability_report
@@ -160,15 +161,16 @@ def _run_from_columns(
 ) -> SlewingRun:
     """The run from the recorded columns, with its derived columns (both engines use this)."""
     k_gear = p.motor.gear_ratio
+    derived = slewing_outputs(th, w, pr, disp, k_gear)
     return SlewingRun(
         time_s=t,
         setpoint_rad=sp,
-        azimuth_rad=th / k_gear,
+        azimuth_rad=derived.azimuth_rad,
         motor_speed_rad_per_s=w,
-        slew_rate_rad_per_s=w / k_gear,
+        slew_rate_rad_per_s=derived.slew_rate_rad_per_s,
         pump_flow_m3_per_s=q,
         pressure_Pa=pr,
-        motor_torque_Nm=pr * disp,
+        motor_torque_Nm=derived.motor_torque_Nm,
         swash_fraction=q / p.full_stroke_flow_m3_per_s,
         swash_command_rad=ad,
         delta_beta_rad=db,

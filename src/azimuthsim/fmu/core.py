@@ -37,13 +37,14 @@ import numpy as np
 from azimuthsim.cosim.scheduler import diagnose, speed_bound
 from azimuthsim.errors import DivergenceError, InputError, TimingError, finite_number
 from azimuthsim.params.schema import SlewingParams
-from azimuthsim.slewing.gear import azimuth_from_motor_angle, motor_angle_from_azimuth
+from azimuthsim.slewing.gear import motor_angle_from_azimuth
 from azimuthsim.slewing.kernels import step_loop
 from azimuthsim.slewing.pd_controller import Gains, gain_sets
 from azimuthsim.slewing.plant import PlantState, flows, plant_constants
 from azimuthsim.slewing.slewing_system import (
     OuterCommand,
     outer_update,
+    slewing_outputs,
     swash_limit,
 )
 from azimuthsim.timing import NS_PER_S, Clock, seconds_to_ns
@@ -164,14 +165,15 @@ def thruster_outputs(x: PlantState, p: SlewingParams, healthy_motors: int) -> Th
     k = p.motor.gear_ratio
     disp = p.total_displacement_m3_per_rad(healthy_motors)
     f = flows(x.swash_rad, x.pressure_Pa, x.motor_speed_rad_per_s, disp, plant_constants(p))
+    d = slewing_outputs(x.motor_angle_rad, x.motor_speed_rad_per_s, x.pressure_Pa, disp, k)
     return ThrusterOutputs(
-        azimuth_rad=azimuth_from_motor_angle(x.motor_angle_rad, k),
-        slew_rate_rad_per_s=azimuth_from_motor_angle(x.motor_speed_rad_per_s, k),
+        azimuth_rad=d.azimuth_rad,
+        slew_rate_rad_per_s=d.slew_rate_rad_per_s,
         motor_angle_rad=x.motor_angle_rad,
         motor_speed_rad_per_s=x.motor_speed_rad_per_s,
         pump_flow_m3_per_s=f.pump_delivery_m3_per_s,
         pressure_Pa=x.pressure_Pa,
-        motor_torque_Nm=x.pressure_Pa * disp,
+        motor_torque_Nm=d.motor_torque_Nm,
         swash_angle_rad=x.swash_rad,
     )
 

@@ -18,12 +18,13 @@ Nothing here integrates, and nothing in the plant runs a controller.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 from azimuthsim.jit import jitable
 from azimuthsim.params.schema import SlewingParams
 from azimuthsim.slewing.azimuth_optimizer import rotation_to_target
 from azimuthsim.slewing.gear import azimuth_from_motor_angle, motor_angle_from_azimuth
+from azimuthsim.slewing.motors import theoretical_torque
 from azimuthsim.slewing.pd_controller import (
     Gains,
     gain_schedule,
@@ -79,3 +80,21 @@ def inner_update(
         command.motor_angle_target_rad, motor_angle_rad, motor_speed_rad_per_s, command.gains,
         swash_limit_rad,
     )
+
+
+class SlewingOutputs(NamedTuple):
+    """What a slewing thruster reports besides its state (SI); scalars or arrays alike."""
+
+    azimuth_rad: Any
+    slew_rate_rad_per_s: Any
+    motor_torque_Nm: Any
+
+
+def slewing_outputs(motor_angle_rad: Any, motor_speed_rad_per_s: Any, pressure_Pa: Any,
+                    displacement_m3_per_rad: float, gear_ratio: float) -> SlewingOutputs:
+    """The derived outputs, written once for the scheduler's run and the FMU's outputs: the
+    azimuth and the slew rate through the gear (eq. 15) and the motors' theoretical torque
+    (eq. 6, p D_M). Works on floats and on numpy arrays."""
+    return SlewingOutputs(azimuth_from_motor_angle(motor_angle_rad, gear_ratio),
+                          azimuth_from_motor_angle(motor_speed_rad_per_s, gear_ratio),
+                          theoretical_torque(pressure_Pa, displacement_m3_per_rad))
