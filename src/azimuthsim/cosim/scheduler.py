@@ -118,7 +118,9 @@ def simulate_step(p: SlewingParams, s: StepScenario, *, engine: str = "python") 
     tests/test_kernels.py).
     """
     if engine == "python":
-        return simulate(p, s, lambda _t: s.target_rad)
+        from azimuthsim.slewing.kernels import step_loop
+
+        return _drive(p, s, float(s.target_rad), step_loop, None)
     if engine == "compiled":
         return _simulate_step_compiled(p, s)
     raise InputError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
@@ -151,7 +153,7 @@ def _setup(p: SlewingParams, s: StepScenario) -> _Setup:
 def _simulate_step_compiled(p: SlewingParams, s: StepScenario) -> SlewingRun:
     from azimuthsim.slewing.kernels import step_loop_compiled
 
-    return _drive(p, s, lambda _t: s.target_rad, step_loop_compiled, None)
+    return _drive(p, s, float(s.target_rad), step_loop_compiled, None)
 
 
 def _run_from_columns(
@@ -193,9 +195,10 @@ def simulate(p: SlewingParams, s: StepScenario, setpoint: Setpoint,
     return _drive(p, s, setpoint, step_loop, advance)
 
 
-def _drive(p: SlewingParams, s: StepScenario, setpoint: Setpoint, loop: Callable[..., int],
-           advance: Advance | None) -> SlewingRun:
-    """Set up, run ``loop`` (step_loop as Python or compiled) and turn its rows into a run."""
+def _drive(p: SlewingParams, s: StepScenario, setpoint: Setpoint | float,
+           loop: Callable[..., int], advance: Advance | None) -> SlewingRun:
+    """Set up, run ``loop`` (step_loop as Python or compiled) and turn its rows into a run.
+    ``setpoint``: theta_d(t), or one value for the whole run."""
     from azimuthsim.slewing.pd_controller import gain_sets
 
     clock, n_ticks, n_motors, c, disp, k_gear, _h = _setup(p, s)
@@ -203,7 +206,8 @@ def _drive(p: SlewingParams, s: StepScenario, setpoint: Setpoint, loop: Callable
     rows = n_ticks + 1
     # clock.time_s(k) = k * T_ns / 1e9, vectorised: exact int64 products, one rounding each
     time_s = np.arange(rows, dtype=np.int64) * clock.inner_period_ns / NS_PER_S
-    sp = np.array([setpoint(float(t)) for t in time_s])
+    sp = (np.full(rows, setpoint) if isinstance(setpoint, float)
+          else np.array([setpoint(float(t)) for t in time_s]))
     out = np.empty((8, rows))
     x = np.array([0.0, 0.0, 0.0, k_gear * s.initial_azimuth_rad])
     args = (sp, bool(s.optimize), k_gear, p.controller.schedule_threshold_rad, near, far,
