@@ -21,6 +21,7 @@ import numpy as np
 
 from azimuthsim.errors import DivergenceError, InputError, finite_number
 from azimuthsim.params.schema import SlewingParams
+from azimuthsim.slewing.kernels import StepLoop, step_loop
 from azimuthsim.slewing.plant import (
     PlantConstants,
     PlantState,
@@ -118,8 +119,6 @@ def simulate_step(p: SlewingParams, s: StepScenario, *, engine: str = "python") 
     tests/test_kernels.py).
     """
     if engine == "python":
-        from azimuthsim.slewing.kernels import step_loop
-
         return _drive(p, s, float(s.target_rad), step_loop, None)
     if engine == "compiled":
         return _simulate_step_compiled(p, s)
@@ -151,7 +150,7 @@ def _setup(p: SlewingParams, s: StepScenario) -> _Setup:
 
 
 def _simulate_step_compiled(p: SlewingParams, s: StepScenario) -> SlewingRun:
-    from azimuthsim.slewing.kernels import step_loop_compiled
+    from azimuthsim.slewing.kernels import step_loop_compiled  # compiles on first use
 
     return _drive(p, s, float(s.target_rad), step_loop_compiled, None)
 
@@ -190,8 +189,6 @@ def simulate(p: SlewingParams, s: StepScenario, setpoint: Setpoint,
     (slewing.plant.rk4_advance). The DOP853 reference (analysis.reference) passes its own, so
     the reference, too, runs this one loop.
     """
-    from azimuthsim.slewing.kernels import step_loop
-
     return _drive(p, s, setpoint, step_loop, advance)
 
 
@@ -210,11 +207,18 @@ def _drive(p: SlewingParams, s: StepScenario, setpoint: Setpoint | float,
           else np.array([setpoint(float(t)) for t in time_s]))
     out = np.empty((8, rows))
     x = np.array([0.0, 0.0, 0.0, k_gear * s.initial_azimuth_rad])
-    args = (sp, bool(s.optimize), k_gear, p.controller.schedule_threshold_rad, near, far,
-            swash_limit(p, n_motors), float(s.load_torque_Nm), disp, c, clock.inner_period_ns,
-            p.numerics.substeps, clock.ratio, n_ticks, speed_bound(p, n_motors),
-            s.command_delay_periods, x, out, 0, np.full(4, np.nan), True, True)
-    stop = loop(*args) if advance is None else loop(*args, advance)
+    cfg = StepLoop(
+        optimize=bool(s.optimize), gear_ratio=k_gear,
+        threshold_rad=p.controller.schedule_threshold_rad, near=near, far=far,
+        swash_limit_rad=swash_limit(p, n_motors), load_torque_Nm=float(s.load_torque_Nm),
+        displacement_m3_per_rad=disp, inner_period_ns=clock.inner_period_ns,
+        substeps=p.numerics.substeps, ratio=clock.ratio, n_ticks=n_ticks,
+        speed_bound_rad_per_s=speed_bound(p, n_motors),
+        command_delay_periods=s.command_delay_periods, first_tick=0, outer_updates=True,
+        record=True)
+    kw = {"setpoint_rad": sp, "cfg": cfg, "c": c, "x": x, "command": np.full(4, np.nan),
+          "out": out}
+    stop = loop(**kw) if advance is None else loop(**kw, advance=advance)
     if stop != n_ticks:
         raise DivergenceError(diagnose(p, PlantState(*(float(v) for v in x)),
                                        clock.time_s(stop + 1), clock.inner_period_s))

@@ -38,7 +38,7 @@ from azimuthsim.cosim.scheduler import diagnose, speed_bound
 from azimuthsim.errors import DivergenceError, InputError, TimingError, finite_number
 from azimuthsim.params.schema import SlewingParams
 from azimuthsim.slewing.gear import motor_angle_from_azimuth
-from azimuthsim.slewing.kernels import step_loop
+from azimuthsim.slewing.kernels import StepLoop, step_loop
 from azimuthsim.slewing.pd_controller import Gains, gain_sets
 from azimuthsim.slewing.plant import PlantState, flows, plant_constants
 from azimuthsim.slewing.slewing_system import (
@@ -240,12 +240,16 @@ class ThrusterCore:
                 np.array([command.motor_angle_target_rad, command.delta_beta_rad,
                           command.gains.kp_rad_per_rad, command.gains.kd_rad_s_per_rad]))
         x = np.array(self.state, dtype=float)
-        stop = step_loop(
-            np.full(n + 1, u.azimuth_setpoint_rad), cfg.optimize, p.motor.gear_ratio,
-            p.controller.schedule_threshold_rad, near, far, swash_limit(p, u.healthy_motors),
-            u.load_torque_Nm, disp, self.constants, clock.inner_period_ns, p.numerics.substeps,
-            clock.ratio, n, speed_bound(p, u.healthy_motors), 0, x, _NO_ROWS, self.tick, held,
-            not cfg.external_outer_loop, False)
+        cfg_loop = StepLoop(
+            optimize=cfg.optimize, gear_ratio=p.motor.gear_ratio,
+            threshold_rad=p.controller.schedule_threshold_rad, near=near, far=far,
+            swash_limit_rad=swash_limit(p, u.healthy_motors), load_torque_Nm=u.load_torque_Nm,
+            displacement_m3_per_rad=disp, inner_period_ns=clock.inner_period_ns,
+            substeps=p.numerics.substeps, ratio=clock.ratio, n_ticks=n,
+            speed_bound_rad_per_s=speed_bound(p, u.healthy_motors), command_delay_periods=0,
+            first_tick=self.tick, outer_updates=not cfg.external_outer_loop, record=False)
+        stop = step_loop(setpoint_rad=np.full(n + 1, u.azimuth_setpoint_rad), cfg=cfg_loop,
+                         c=self.constants, x=x, command=held, out=_NO_ROWS)
         if stop != n:
             t_s = (self.time_ns + (stop + 1) * clock.inner_period_ns) / NS_PER_S
             self.diverged = diagnose(p, PlantState(*(float(v) for v in x)), t_s,

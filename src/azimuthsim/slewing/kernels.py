@@ -21,7 +21,7 @@ code.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -46,21 +46,40 @@ assumptions: the divergence checks must still see NaN. The kernels' results ther
 from the readable path's in the last bits only (tests/test_kernels.py bounds it)."""
 
 
+class StepLoop(NamedTuple):
+    """What :func:`step_loop` holds fixed over a call (one record, passed by keyword)."""
+
+    optimize: bool  # eq. (10) on
+    gear_ratio: float  # k
+    threshold_rad: float  # eq. (12)'s switch between the gain sets
+    near: Gains
+    far: Gains
+    swash_limit_rad: float  # the saturation of eq. (11) for the healthy motors
+    load_torque_Nm: float  # T_L, held
+    displacement_m3_per_rad: float  # D_M of the healthy motors
+    inner_period_ns: int
+    substeps: int
+    ratio: int  # inner ticks per outer tick
+    n_ticks: int  # advances in this call
+    speed_bound_rad_per_s: float  # |omega_M| beyond which the run has diverged
+    command_delay_periods: int
+    first_tick: int  # absolute tick of k = 0 (outer ticks are absolute multiples of ratio)
+    outer_updates: bool  # False: the command comes from outside (the FMU's external loop)
+    record: bool  # fill ``out``
+
+
 @jitable
 def step_loop(
-    setpoint_rad: np.ndarray, optimize: bool, gear_ratio: float, threshold_rad: float,
-    near: Gains, far: Gains, swash_limit_rad: float, load_torque_Nm: float,
-    displacement_m3_per_rad: float, c: PlantConstants, inner_period_ns: int, substeps: int,
-    ratio: int, n_ticks: int, speed_bound_rad_per_s: float, command_delay_periods: int,
-    x: np.ndarray, out: np.ndarray, first_tick: int, command: np.ndarray, outer_updates: bool,
-    record: bool, advance: Any = None,
+    setpoint_rad: np.ndarray, cfg: StepLoop, c: PlantConstants, x: np.ndarray,
+    command: np.ndarray, out: np.ndarray, advance: Any = None,
 ) -> int:
     """The two-rate loop of one thruster over ticks k = 0 .. n_ticks, in the tick order of
     docs/architecture.md: the one schedule of ``cosim.scheduler.simulate_step`` (both engines:
     run as Python, or compiled as :data:`step_loop_compiled`), of the DOP853 reference and of
     the thruster FMU (``fmu.core.ThrusterCore.step``, one communication step per call).
 
-    Tick k is the absolute tick ``first_tick + k``; the outer loop is due when that is a
+    ``cfg`` (:class:`StepLoop`) holds what is fixed over the call. Tick k is the absolute tick
+    ``cfg.first_tick + k``; the outer loop is due when that is a
     multiple of ``ratio`` (or when ``command`` holds no command yet, NaN), and only with
     ``outer_updates`` (False: the command comes from outside, the FMU's external outer loop).
     ``setpoint_rad[k]`` is the setpoint at tick k. ``command`` (motor-angle target, delta_beta,
@@ -77,32 +96,33 @@ def step_loop(
     uses command max(j - command_delay_periods, 0) (StepScenario.command_delay_periods; a delay
     needs ``first_tick`` = 0, one call for the whole run).
     """
-    h = inner_period_ns / 1e9
+    h = cfg.inner_period_ns / 1e9
     state = PlantState(x[0], x[1], x[2], x[3])
-    history = np.empty((n_ticks // ratio + 1 if command_delay_periods > 0 else 1, 4))
+    rows = cfg.n_ticks // cfg.ratio + 1 if cfg.command_delay_periods > 0 else 1
+    history = np.empty((rows, 4))
     held = OuterCommand(command[0], command[1], Gains(command[2], command[3]))
-    for k in range(n_ticks + 1):
+    for k in range(cfg.n_ticks + 1):
         # 1. sample; 2. outer loop when due (always at t = 0); 3. inner PD; record row k
-        if outer_updates and ((first_tick + k) % ratio == 0
-                              or math.isnan(held.motor_angle_target_rad)):
-            fresh = outer_command(setpoint_rad[k], state.motor_angle_rad, optimize, gear_ratio,
-                                  threshold_rad, near, far)
-            if command_delay_periods == 0:
+        if cfg.outer_updates and ((cfg.first_tick + k) % cfg.ratio == 0
+                                  or math.isnan(held.motor_angle_target_rad)):
+            fresh = outer_command(setpoint_rad[k], state.motor_angle_rad, cfg.optimize,
+                                  cfg.gear_ratio, cfg.threshold_rad, cfg.near, cfg.far)
+            if cfg.command_delay_periods == 0:
                 held = fresh
             else:
-                j = k // ratio
+                j = k // cfg.ratio
                 history[j, 0] = fresh.motor_angle_target_rad
                 history[j, 1] = fresh.delta_beta_rad
                 history[j, 2] = fresh.gains.kp_rad_per_rad
                 history[j, 3] = fresh.gains.kd_rad_s_per_rad
-                i = max(j - command_delay_periods, 0)
+                i = max(j - cfg.command_delay_periods, 0)
                 held = OuterCommand(history[i, 0], history[i, 1],
                                     Gains(history[i, 2], history[i, 3]))
         alpha_d = swash_command(held.motor_angle_target_rad, state.motor_angle_rad,
-                                state.motor_speed_rad_per_s, held.gains, swash_limit_rad)
-        if record:
+                                state.motor_speed_rad_per_s, held.gains, cfg.swash_limit_rad)
+        if cfg.record:
             f = flows(state.swash_rad, state.pressure_Pa, state.motor_speed_rad_per_s,
-                      displacement_m3_per_rad, c)
+                      cfg.displacement_m3_per_rad, c)
             out[0, k] = state.motor_angle_rad
             out[1, k] = state.motor_speed_rad_per_s
             out[2, k] = f.pump_delivery_m3_per_s
@@ -111,15 +131,15 @@ def step_loop(
             out[5, k] = alpha_d
             out[6, k] = held.delta_beta_rad
             out[7, k] = held.motor_angle_target_rad
-        if k == n_ticks:
+        if k == cfg.n_ticks:
             break
         # 4. advance the plant with the held inputs; stop where it leaves the physical region
         if advance is None:
-            state = rk4_advance(state, alpha_d, load_torque_Nm, displacement_m3_per_rad, c, h,
-                                substeps)
+            state = rk4_advance(state, alpha_d, cfg.load_torque_Nm, cfg.displacement_m3_per_rad,
+                                c, h, cfg.substeps)
         else:
-            state = advance(state, alpha_d, load_torque_Nm, displacement_m3_per_rad,
-                            k * inner_period_ns / 1e9, h)
+            state = advance(state, alpha_d, cfg.load_torque_Nm, cfg.displacement_m3_per_rad,
+                            k * cfg.inner_period_ns / 1e9, h)
         x[0] = state.swash_rad
         x[1] = state.pressure_Pa
         x[2] = state.motor_speed_rad_per_s
@@ -127,13 +147,13 @@ def step_loop(
         if not (math.isfinite(state.swash_rad) and math.isfinite(state.pressure_Pa)
                 and math.isfinite(state.motor_speed_rad_per_s)
                 and math.isfinite(state.motor_angle_rad)) \
-                or abs(state.motor_speed_rad_per_s) > speed_bound_rad_per_s:
+                or abs(state.motor_speed_rad_per_s) > cfg.speed_bound_rad_per_s:
             return k
     command[0] = held.motor_angle_target_rad
     command[1] = held.delta_beta_rad
     command[2] = held.gains.kp_rad_per_rad
     command[3] = held.gains.kd_rad_s_per_rad
-    return n_ticks
+    return cfg.n_ticks
 
 
 step_loop_compiled = cached_kernel(step_loop, **KERNEL_OPTIONS)
