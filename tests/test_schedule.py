@@ -34,6 +34,7 @@ def fleet_azimuths(params: str, target_rad: float, ticks: int, *, motors_lost: i
         fleet.lose_motors(0, motors_lost)
     fleet.load_torque_Nm[0] = load_torque_Nm
     decay = np.array([math.exp(-INNER_S / spec.thrust_time_constant_s)])
+    arrays = thr.fleet_arrays(fleet, decay)
     out = np.empty(ticks + 1)
     for k in range(ticks + 1):
         if k % RATIO == 0:
@@ -41,11 +42,7 @@ def fleet_azimuths(params: str, target_rad: float, ticks: int, *, motors_lost: i
         out[k] = fleet.azimuth_rad[0]
         if k == ticks:
             break
-        f = fleet
-        thr.advance_fleet(f.kind, decay, f.available, f.shaft_speed_cmd, f.shaft_speed_fraction,
-                          f.slewing, f.azimuth_rad, f.motor_angle_target_rad, f.kp_rad_per_rad,
-                          f.kd_rad_s_per_rad, f.swash_limit_rad, f.displacement_m3_per_rad,
-                          f.plant, f.substeps, f.gear_ratio, f.load_torque_Nm, INNER_S)
+        thr.advance_fleet(arrays, INNER_S)
     return out
 
 

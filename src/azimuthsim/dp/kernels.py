@@ -17,6 +17,7 @@ multiply-adds, mathfn.tanh): the last bits.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -27,6 +28,7 @@ from azimuthsim.dp.thrusters import (
     HYDRAULIC_AZIMUTH,
     RHO_WATER_KG_PER_M3,
     TUNNEL,
+    FleetArrays,
     _plant_constants_row,
     advance_fleet,
     shaft_power,
@@ -71,38 +73,57 @@ def fleet_force(kind: np.ndarray, thrust_N: np.ndarray, azimuth_rad: np.ndarray,
     return tx, ty, tn
 
 
+class Commands(NamedTuple):
+    """What the outer loop holds for the ticks up to the next event (arrays, in place)."""
+
+    setpoint: np.ndarray  # (north, east, heading) of the operator's setpoint
+    tau_cmd: np.ndarray  # the DP controller's demand in b
+    shortfall: np.ndarray  # what the allocation could not deliver
+    azimuth_cmd_rad: np.ndarray  # per thruster
+    thrust_cmd_N: np.ndarray
+
+
+class EnvironmentSamples(NamedTuple):
+    """The environment at the vessel ticks (dp.environment.EnvironmentSeries' arrays)."""
+
+    wind_speed_m_per_s: np.ndarray
+    wind_from_n_rad: np.ndarray
+    wave_from_n_rad: np.ndarray
+    wave_drift_m2: np.ndarray
+    current_n_m_per_s: np.ndarray  # (samples, 2)
+
+
 @jitable
 def record_row(
-    out: np.ndarray, row: int, t_s: float, x: np.ndarray, setpoint: np.ndarray,
-    tau_cmd: np.ndarray, shortfall: np.ndarray, env_force: tuple[float, float, float],
-    thrust_N: np.ndarray, kind: np.ndarray, azimuth_rad: np.ndarray, fixed_angle_rad: np.ndarray,
-    x_m: np.ndarray, y_m: np.ndarray, azimuth_cmd_rad: np.ndarray, thrust_cmd_N: np.ndarray,
-    slewing: np.ndarray, propeller_diameter_m: np.ndarray, figure_of_merit: np.ndarray,
-    available: np.ndarray, load_torque_Nm: np.ndarray,
+    out: np.ndarray, row: int, t_s: float, x: np.ndarray, cmd: Commands,
+    env_force: tuple[float, float, float], thrust_N: np.ndarray, azimuth_rad: np.ndarray,
+    f: FleetArrays,
 ) -> None:
-    """Fill ``out[row]`` in the order of :func:`column_names`; ``x`` = (eta, nu)."""
+    """Fill ``out[row]`` in the order of :func:`column_names`; ``x`` = (eta, nu); ``thrust_N``
+    and ``azimuth_rad`` those at t_s."""
     o = out[row]
     o[0] = t_s
     for j in range(6):
         o[1 + j] = x[j]
-    o[7], o[8], o[9] = setpoint[0], setpoint[1], setpoint[2]
-    o[10] = math.hypot(x[0] - setpoint[0], x[1] - setpoint[1])
-    o[11] = shortest_rotation(x[2] - setpoint[2])
-    o[12], o[13], o[14] = tau_cmd[0], tau_cmd[1], tau_cmd[2]
-    f = fleet_force(kind, thrust_N, azimuth_rad, fixed_angle_rad, x_m, y_m)
-    o[15], o[16], o[17] = f[0], f[1], f[2]
+    sp = cmd.setpoint
+    o[7], o[8], o[9] = sp[0], sp[1], sp[2]
+    o[10] = math.hypot(x[0] - sp[0], x[1] - sp[1])
+    o[11] = shortest_rotation(x[2] - sp[2])
+    o[12], o[13], o[14] = cmd.tau_cmd[0], cmd.tau_cmd[1], cmd.tau_cmd[2]
+    force = fleet_force(f.kind, thrust_N, azimuth_rad, f.fixed_angle_rad, f.x_m, f.y_m)
+    o[15], o[16], o[17] = force[0], force[1], force[2]
     o[18], o[19], o[20] = env_force[0], env_force[1], env_force[2]
-    o[21], o[22], o[23] = shortfall[0], shortfall[1], shortfall[2]
+    o[21], o[22], o[23] = cmd.shortfall[0], cmd.shortfall[1], cmd.shortfall[2]
     c = 24
-    for i in range(kind.shape[0]):
-        o[c] = azimuth_cmd_rad[i]
+    for i in range(f.kind.shape[0]):
+        o[c] = cmd.azimuth_cmd_rad[i]
         o[c + 1] = azimuth_rad[i]
-        o[c + 2] = thrust_cmd_N[i]
+        o[c + 2] = cmd.thrust_cmd_N[i]
         o[c + 3] = thrust_N[i]
-        o[c + 4] = slewing[i, 1]
-        o[c + 5] = shaft_power(thrust_N[i], propeller_diameter_m[i], figure_of_merit[i])
-        o[c + 6] = available[i]
-        o[c + 7] = load_torque_Nm[i]
+        o[c + 4] = f.slewing[i, 1]
+        o[c + 5] = shaft_power(thrust_N[i], f.propeller_diameter_m[i], f.figure_of_merit[i])
+        o[c + 6] = f.available[i]
+        o[c + 7] = f.load_torque_Nm[i]
         c += 8
 
 
@@ -130,26 +151,23 @@ def steering_loads(
 
 
 @jitable
-def fleet_slew_windows(
-    kind: np.ndarray, available: np.ndarray, slewing: np.ndarray, plant: np.ndarray,
-    gear_ratio: np.ndarray, kp_far: np.ndarray, kd_far: np.ndarray,
-    swash_limit_rad: np.ndarray, displacement_m3_per_rad: np.ndarray,
-    intact_swash_limit_rad: np.ndarray, intact_displacement_m3_per_rad: np.ndarray,
-    load_torque_Nm: np.ndarray, substeps: np.ndarray, n_ticks: int, inner_period_s: float,
-    out: np.ndarray,
-) -> None:
+def fleet_slew_windows(f: FleetArrays, n_ticks: int, inner_period_s: float,
+                       out: np.ndarray) -> None:
     """slewing.reach.slew_window of every available hydraulic azimuth into ``out`` (n, 2):
     (lo, hi) azimuth change [rad] reachable within ``n_ticks`` (the next outer period)."""
-    for i in range(kind.shape[0]):
-        if kind[i] != HYDRAULIC_AZIMUTH or available[i] < 0.5:
+    for i in range(f.kind.shape[0]):
+        if f.kind[i] != HYDRAULIC_AZIMUTH or f.available[i] < 0.5:
             out[i, 0] = 0.0
             out[i, 1] = 0.0
             continue
-        x = PlantState(slewing[i, 0], slewing[i, 1], slewing[i, 2], slewing[i, 3])
-        lo, hi = slew_window(x, n_ticks, gear_ratio[i], Gains(kp_far[i], kd_far[i]),
-                             swash_limit_rad[i], load_torque_Nm[i], displacement_m3_per_rad[i],
-                             intact_swash_limit_rad[i], intact_displacement_m3_per_rad[i],
-                             _plant_constants_row(plant[i]), inner_period_s, substeps[i])
+        s = f.slewing
+        x = PlantState(s[i, 0], s[i, 1], s[i, 2], s[i, 3])
+        lo, hi = slew_window(x, n_ticks, f.gear_ratio[i],
+                             Gains(f.kp_far_rad_per_rad[i], f.kd_far_rad_s_per_rad[i]),
+                             f.swash_limit_rad[i], f.load_torque_Nm[i],
+                             f.displacement_m3_per_rad[i], f.intact_swash_limit_rad[i],
+                             f.intact_displacement_m3_per_rad[i],
+                             _plant_constants_row(f.plant[i]), inner_period_s, f.substeps[i])
         out[i, 0] = lo
         out[i, 1] = hi
 
@@ -158,20 +176,9 @@ fleet_slew_windows_compiled = cached_kernel(fleet_slew_windows, **KERNEL_OPTIONS
 
 
 def dp_segment(
-    k_start: int, k_stop: int, vessel_ratio: int, inner_period_s: float,
-    x: np.ndarray, vk: VesselConstants,
-    env_wind_speed: np.ndarray, env_wind_from: np.ndarray, env_wave_from: np.ndarray,
-    env_drift: np.ndarray, env_current: np.ndarray,
-    setpoint: np.ndarray, tau_cmd: np.ndarray, shortfall: np.ndarray,
-    azimuth_cmd_rad: np.ndarray, thrust_cmd_N: np.ndarray,
-    kind: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, fixed_angle_rad: np.ndarray,
-    max_thrust_N: np.ndarray, propeller_diameter_m: np.ndarray, figure_of_merit: np.ndarray,
-    steering_lever_m: np.ndarray, load_torque_Nm: np.ndarray, decay: np.ndarray,
-    available: np.ndarray, shaft_speed_cmd: np.ndarray, shaft_speed_fraction: np.ndarray,
-    slewing: np.ndarray, azimuth_rad: np.ndarray, motor_angle_target_rad: np.ndarray,
-    kp: np.ndarray, kd: np.ndarray, swash_limit_rad: np.ndarray,
-    displacement_m3_per_rad: np.ndarray, plant: np.ndarray, substeps: np.ndarray,
-    gear_ratio: np.ndarray, out: np.ndarray,
+    k_start: int, k_stop: int, vessel_ratio: int, inner_period_s: float, x: np.ndarray,
+    vk: VesselConstants, env: EnvironmentSamples, cmd: Commands, fleet: FleetArrays,
+    out: np.ndarray,
 ) -> int:
     """Ticks k_start <= k < k_stop (module docstring); the state arrays are updated in place.
 
@@ -187,7 +194,8 @@ def dp_segment(
     Returns -1, or the tick at which the vessel state was found not finite (nothing advanced
     beyond it).
     """
-    n = kind.shape[0]
+    f = fleet
+    n = f.kind.shape[0]
     h_v = vessel_ratio * inner_period_s
     thrust = np.empty(n)
     az = np.empty(n)
@@ -195,31 +203,27 @@ def dp_segment(
         vessel_tick = k % vessel_ratio == 0
         kv = k // vessel_ratio
         for i in range(n):
-            thrust[i] = thrust_from_speed(shaft_speed_fraction[i], max_thrust_N[i])
-            az[i] = azimuth_rad[i]
+            thrust[i] = thrust_from_speed(f.shaft_speed_fraction[i], f.max_thrust_N[i])
+            az[i] = f.azimuth_rad[i]
         if vessel_tick:
-            env = environment_force(env_wind_speed[kv], env_wind_from[kv], env_wave_from[kv],
-                                    env_drift[kv], x[2], x[3], x[4], vk)
+            e = environment_force(env.wind_speed_m_per_s[kv], env.wind_from_n_rad[kv],
+                                  env.wave_from_n_rad[kv], env.wave_drift_m2[kv], x[2], x[3],
+                                  x[4], vk)
             if k != k_start:
-                record_row(out, kv, k * inner_period_s, x, setpoint, tau_cmd, shortfall, env,
-                           thrust, kind, az, fixed_angle_rad, x_m, y_m, azimuth_cmd_rad,
-                           thrust_cmd_N, slewing, propeller_diameter_m, figure_of_merit,
-                           available, load_torque_Nm)
-            steering_loads(kind, thrust, az, x_m, y_m, propeller_diameter_m, steering_lever_m,
-                           gear_ratio, slewing, x[2], x[3], x[4], x[5], env_current[kv, 0],
-                           env_current[kv, 1], load_torque_Nm)
+                record_row(out, kv, k * inner_period_s, x, cmd, e, thrust, az, f)
+            steering_loads(f.kind, thrust, az, f.x_m, f.y_m, f.propeller_diameter_m,
+                           f.steering_lever_m, f.gear_ratio, f.slewing, x[2], x[3], x[4], x[5],
+                           env.current_n_m_per_s[kv, 0], env.current_n_m_per_s[kv, 1],
+                           f.load_torque_Nm)
             for j in range(6):
                 if not math.isfinite(x[j]):
                     return k
-        advance_fleet(kind, decay, available, shaft_speed_cmd, shaft_speed_fraction, slewing,
-                      azimuth_rad, motor_angle_target_rad, kp, kd, swash_limit_rad,
-                      displacement_m3_per_rad, plant, substeps, gear_ratio, load_torque_Nm,
-                      inner_period_s)
+        advance_fleet(f, inner_period_s)
         if vessel_tick:
-            f = fleet_force(kind, thrust, az, fixed_angle_rad, x_m, y_m)
-            y = rk4_vessel_step(x[0], x[1], x[2], x[3], x[4], x[5], f[0] + env[0],
-                                f[1] + env[1], f[2] + env[2], env_current[kv, 0],
-                                env_current[kv, 1], vk, h_v)
+            force = fleet_force(f.kind, thrust, az, f.fixed_angle_rad, f.x_m, f.y_m)
+            y = rk4_vessel_step(x[0], x[1], x[2], x[3], x[4], x[5], force[0] + e[0],
+                                force[1] + e[1], force[2] + e[2], env.current_n_m_per_s[kv, 0],
+                                env.current_n_m_per_s[kv, 1], vk, h_v)
             for j in range(6):
                 x[j] = y[j]
     return -1

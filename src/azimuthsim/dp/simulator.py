@@ -39,6 +39,8 @@ from azimuthsim.dp.dp_controller import add_measurement_noise, design_gains, dp_
 from azimuthsim.dp.dp_controller import initial_state as controller_initial_state
 from azimuthsim.dp.environment import build_environment, environment_force, wind_forces_b
 from azimuthsim.dp.kernels import (
+    Commands,
+    EnvironmentSamples,
     column_names,
     dp_segment,
     dp_segment_compiled,
@@ -172,6 +174,14 @@ def simulate_dp(
     thrust_cmd = np.zeros(len(specs))
     az_cmd = fleet.azimuth_rad.copy()
     setpoint = np.zeros(3)
+    # the records the compiled segments read and update in place (dp.kernels)
+    cmd = Commands(setpoint=setpoint, tau_cmd=tau_cmd, shortfall=shortfall,
+                   azimuth_cmd_rad=az_cmd, thrust_cmd_N=thrust_cmd)
+    env_samples = EnvironmentSamples(
+        wind_speed_m_per_s=env.wind_speed_m_per_s, wind_from_n_rad=env.wind_from_n_rad,
+        wave_from_n_rad=env.wave_from_n_rad, wave_drift_m2=env.wave_drift_m2,
+        current_n_m_per_s=env.current_n_m_per_s)
+    arrays = thr.fleet_arrays(fleet, decay)
     report_every = max(1, n_ticks // 200)
     # event ticks: where Python takes over (outer ticks, faults, setpoint changes, the end)
     events = set(range(0, n_ticks, clock.ratio)) | {n_ticks}
@@ -192,10 +202,7 @@ def simulate_dp(
                 float(env.wind_speed_m_per_s[kv]), float(env.wind_from_n_rad[kv]),
                 float(env.wave_from_n_rad[kv]), float(env.wave_drift_m2[kv]), float(x[2]),
                 float(x[3]), float(x[4]), vk)
-            record_row(out, kv, t, x, setpoint, tau_cmd, shortfall, env_f, fleet.thrust_N(),
-                       fleet.kind, fleet.azimuth_rad, fleet.fixed_angle_rad, fleet.x_m,
-                       fleet.y_m, az_cmd, thrust_cmd, fleet.slewing, fleet.propeller_diameter_m,
-                       fleet.figure_of_merit, fleet.available, fleet.load_torque_Nm)
+            record_row(out, kv, t, x, cmd, env_f, fleet.thrust_N(), fleet.azimuth_rad, arrays)
             if not np.all(np.isfinite(x)):
                 raise _diverged(t, x)
         if k == n_ticks:
@@ -216,11 +223,7 @@ def simulate_dp(
             az_now = fleet.azimuth_rad.copy()
             # each hydraulic azimuth's reachable window this period (slewing.reach), handed to
             # the allocation as a centre and a half-width; ideal azimuths turn at once
-            windows_of(fleet.kind, fleet.available, fleet.slewing, fleet.plant,
-                       fleet.gear_ratio, fleet.kp_far_rad_per_rad, fleet.kd_far_rad_s_per_rad,
-                       fleet.swash_limit_rad, fleet.displacement_m3_per_rad,
-                       fleet.intact_swash_limit_rad, fleet.intact_displacement_m3_per_rad,
-                       fleet.load_torque_Nm, fleet.substeps, clock.ratio, h_in, windows)
+            windows_of(f=arrays, n_ticks=clock.ratio, inner_period_s=h_in, out=windows)
             centre = np.where(hydraulic, az_now + 0.5 * (windows[:, 0] + windows[:, 1]), az_now)
             limits = np.where(hydraulic, 0.5 * (windows[:, 1] - windows[:, 0]),
                               np.where(is_azimuth, IDEAL_WINDOW_RAD, 0.0))
@@ -238,15 +241,15 @@ def simulate_dp(
             res = alloc.allocate(tau_cmd, centre if steer is not None else az_now, avail,
                                  limits)
             thrust_cmd[:] = res.thrust_N
-            az_cmd = np.asarray(res.azimuth_rad, dtype=float)
+            alloc_az = np.asarray(res.azimuth_rad, dtype=float)
             # qp-slew plans the thrust with the directions the thrusters can have this period,
             # and steers each hydraulic azimuth to where the unconstrained qp wants it, so that
             # the slewing loop turns at its own speed (docs/dp.md); with every allocator a
             # hydraulic azimuth is steered clear of the sectors in force (steering_target)
-            want = az_cmd if steer is None else steer.allocate(tau_cmd, az_now, avail,
-                                                               limits).azimuth_rad
-            az_cmd = np.array([steering_target(m, float(w), float(a), float(c), up)
-                               for m, w, a, c in zip(models, want, az_cmd, az_now, strict=True)])
+            want = alloc_az if steer is None else steer.allocate(tau_cmd, az_now, avail,
+                                                                 limits).azimuth_rad
+            az_cmd[:] = [steering_target(m, float(w), float(a), float(c), up)
+                         for m, w, a, c in zip(models, want, alloc_az, az_now, strict=True)]
             shortfall[:] = res.shortfall_b
             for i, m in enumerate(models):
                 # a hydraulic azimuth inside an active sector (entered while the sector was
@@ -260,16 +263,8 @@ def simulate_dp(
             if progress is not None and k % report_every < clock.ratio:
                 progress(t)
         # 4.-5. thrusters, vessel and rows up to the next event
-        bad = segment(
-            k, ticks[idx + 1], nv, h_in, x, vk, env.wind_speed_m_per_s, env.wind_from_n_rad,
-            env.wave_from_n_rad, env.wave_drift_m2, env.current_n_m_per_s, setpoint, tau_cmd,
-            shortfall, az_cmd, thrust_cmd, fleet.kind, fleet.x_m, fleet.y_m,
-            fleet.fixed_angle_rad, fleet.max_thrust_N, fleet.propeller_diameter_m,
-            fleet.figure_of_merit, fleet.steering_lever_m, fleet.load_torque_Nm, decay,
-            fleet.available, fleet.shaft_speed_cmd, fleet.shaft_speed_fraction, fleet.slewing,
-            fleet.azimuth_rad, fleet.motor_angle_target_rad, fleet.kp_rad_per_rad,
-            fleet.kd_rad_s_per_rad, fleet.swash_limit_rad, fleet.displacement_m3_per_rad,
-            fleet.plant, fleet.substeps, fleet.gear_ratio, out)
+        bad = segment(k_start=k, k_stop=ticks[idx + 1], vessel_ratio=nv, inner_period_s=h_in,
+                      x=x, vk=vk, env=env_samples, cmd=cmd, fleet=arrays, out=out)
         if bad >= 0:
             raise _diverged(clock.time_s(bad), x)
     cols = {c: np.ascontiguousarray(out[:, j]) for j, c in enumerate(column_names(names))}

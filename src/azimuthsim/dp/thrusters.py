@@ -236,34 +236,70 @@ def _plant_constants_row(row: np.ndarray) -> PlantConstants:
                           row[8], row[9], row[10], row[11], row[12], row[13], row[14], row[15])
 
 
+class FleetArrays(NamedTuple):
+    """The fleet's arrays as one record for the compiled inner loop (dp.kernels): the very
+    arrays of the :class:`Fleet` (updated in place there), plus the propeller decay per tick."""
+
+    kind: np.ndarray
+    x_m: np.ndarray
+    y_m: np.ndarray
+    fixed_angle_rad: np.ndarray
+    max_thrust_N: np.ndarray
+    propeller_diameter_m: np.ndarray
+    figure_of_merit: np.ndarray
+    steering_lever_m: np.ndarray
+    gear_ratio: np.ndarray
+    swash_limit_rad: np.ndarray
+    substeps: np.ndarray
+    plant: np.ndarray
+    kp_far_rad_per_rad: np.ndarray
+    kd_far_rad_s_per_rad: np.ndarray
+    intact_displacement_m3_per_rad: np.ndarray
+    intact_swash_limit_rad: np.ndarray
+    decay: np.ndarray  # exp(-T_in / T_n) of each propeller
+    shaft_speed_fraction: np.ndarray
+    azimuth_rad: np.ndarray
+    slewing: np.ndarray
+    available: np.ndarray
+    displacement_m3_per_rad: np.ndarray
+    load_torque_Nm: np.ndarray
+    shaft_speed_cmd: np.ndarray
+    motor_angle_target_rad: np.ndarray
+    kp_rad_per_rad: np.ndarray
+    kd_rad_s_per_rad: np.ndarray
+
+
+def fleet_arrays(fleet: Fleet, decay: np.ndarray) -> FleetArrays:
+    """The :class:`FleetArrays` view of ``fleet`` (no copies)."""
+    return FleetArrays(**{name: getattr(fleet, name) for name in FleetArrays._fields
+                          if name != "decay"}, decay=decay)
+
+
 @jitable
-def advance_fleet(
-    kind: np.ndarray, decay: np.ndarray, available: np.ndarray, shaft_speed_cmd: np.ndarray,
-    shaft_speed_fraction: np.ndarray, slewing: np.ndarray, azimuth_rad: np.ndarray,
-    motor_angle_target_rad: np.ndarray, kp: np.ndarray, kd: np.ndarray,
-    swash_limit_rad: np.ndarray, displacement_m3_per_rad: np.ndarray, plant: np.ndarray,
-    substeps: np.ndarray, gear_ratio: np.ndarray, load_torque_Nm: np.ndarray, period_s: float,
-) -> None:
+def advance_fleet(f: FleetArrays, period_s: float) -> None:
     """Advance every thruster by one inner period, in place: propeller-speed lag (exact for the
     held command; unavailable thrusters spin down) and, for a hydraulic azimuth, the slewing
     PD (eq. 11 on the held outer command; zero swash command when unavailable) and the plant
     (the set's integrator, the held load torque T_L), the azimuth following through the gear
     (eq. 15)."""
-    for i in range(kind.shape[0]):
-        up = available[i] > 0.5
-        target = shaft_speed_cmd[i] if up else 0.0
-        shaft_speed_fraction[i] = propeller_speed_step(shaft_speed_fraction[i], target, decay[i])
-        if kind[i] != HYDRAULIC_AZIMUTH:
+    for i in range(f.kind.shape[0]):
+        up = f.available[i] > 0.5
+        target = f.shaft_speed_cmd[i] if up else 0.0
+        f.shaft_speed_fraction[i] = propeller_speed_step(f.shaft_speed_fraction[i], target,
+                                                         f.decay[i])
+        if f.kind[i] != HYDRAULIC_AZIMUTH:
             continue
+        s = f.slewing
         alpha_d = 0.0
         if up:
-            alpha_d = swash_command(motor_angle_target_rad[i], slewing[i, 3], slewing[i, 2],
-                                    Gains(kp[i], kd[i]), swash_limit_rad[i])
-        x = rk4_advance(PlantState(slewing[i, 0], slewing[i, 1], slewing[i, 2], slewing[i, 3]),
-                        alpha_d, load_torque_Nm[i], displacement_m3_per_rad[i],
-                        _plant_constants_row(plant[i]), period_s, substeps[i])
-        slewing[i, 0] = x.swash_rad
-        slewing[i, 1] = x.pressure_Pa
-        slewing[i, 2] = x.motor_speed_rad_per_s
-        slewing[i, 3] = x.motor_angle_rad
-        azimuth_rad[i] = azimuth_from_motor_angle(x.motor_angle_rad, gear_ratio[i])
+            alpha_d = swash_command(f.motor_angle_target_rad[i], s[i, 3], s[i, 2],
+                                    Gains(f.kp_rad_per_rad[i], f.kd_rad_s_per_rad[i]),
+                                    f.swash_limit_rad[i])
+        x = rk4_advance(PlantState(s[i, 0], s[i, 1], s[i, 2], s[i, 3]), alpha_d,
+                        f.load_torque_Nm[i], f.displacement_m3_per_rad[i],
+                        _plant_constants_row(f.plant[i]), period_s, f.substeps[i])
+        s[i, 0] = x.swash_rad
+        s[i, 1] = x.pressure_Pa
+        s[i, 2] = x.motor_speed_rad_per_s
+        s[i, 3] = x.motor_angle_rad
+        f.azimuth_rad[i] = azimuth_from_motor_angle(x.motor_angle_rad, f.gear_ratio[i])
