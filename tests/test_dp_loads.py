@@ -227,10 +227,7 @@ def test_fleet_windows_compiled_match_the_readable_function() -> None:
     f.slewing[0] = (0.1, 1e6, 150.0, 0.0)  # AZ1 slewing forward at ~1400 rpm
     out = [np.zeros((5, 2)), np.zeros((5, 2))]
     for fn, o in zip((fleet_slew_windows, fleet_slew_windows_compiled), out, strict=True):
-        fn(f.kind, f.available, f.slewing, f.plant, f.gear_ratio, f.kp_far_rad_per_rad,
-           f.kd_far_rad_s_per_rad, f.swash_limit_rad, f.displacement_m3_per_rad,
-           f.intact_swash_limit_rad, f.intact_displacement_m3_per_rad, f.load_torque_Nm,
-           f.substeps, 100, 0.01, o)
+        fn(f=thr.fleet_arrays(f, np.ones(5)), n_ticks=100, inner_period_s=0.01, out=o)
     np.testing.assert_allclose(out[0], out[1], rtol=1e-9, atol=1e-12)
     lo, hi = out[0][0]
     assert lo > -math.radians(12.0) and hi > abs(lo)  # moving ahead: more room ahead
