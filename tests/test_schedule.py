@@ -68,3 +68,14 @@ def test_with_lost_motors_and_a_load_torque(params: str) -> None:
     fleet = fleet_azimuths(params, target, run.time_s.size - 1, motors_lost=2,
                            load_torque_Nm=30.0)
     np.testing.assert_allclose(fleet, run.azimuth_rad, rtol=0.0, atol=1e-9)
+
+
+def test_the_fleets_plant_constants_row_round_trips() -> None:
+    """The fleet stores each thruster's PlantConstants as a row and the kernels read it back by
+    position: every field comes back in its place (distinct values, so a swap would show)."""
+    from azimuthsim.slewing.plant import PlantConstants
+
+    c = PlantConstants(*(float(i + 1) * 1.5 for i in range(len(PlantConstants._fields))))
+    back = thr._plant_constants_row(np.array(c))
+    assert back == c
+    assert back._fields == c._fields
