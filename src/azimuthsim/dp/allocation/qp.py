@@ -364,7 +364,9 @@ class QpAllocator:
         rhs = np.concatenate([-g, e])
         scale = 1.0 + float(np.abs(rhs).max())
 
-        def solved(sol: Floats) -> bool:  # NaN or inf in sol: the max is NaN, the test False
+        def solved(sol: Floats) -> bool:  # a singular solve gives NaN/inf: not solved
+            if not np.all(np.isfinite(sol)):
+                return False
             return bool(np.abs(K @ sol - rhs).max() <= 1e-9 * scale)
 
         # LAPACK's dgesv directly: np.linalg.solve's checks cost three times the solve at this
