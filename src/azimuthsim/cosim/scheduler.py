@@ -15,15 +15,14 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 
 from azimuthsim.errors import DivergenceError, InputError, finite_number
 from azimuthsim.params.schema import SlewingParams
 from azimuthsim.slewing.kernels import StepLoop, step_loop
+from azimuthsim.slewing.pd_controller import gain_sets
 from azimuthsim.slewing.plant import (
-    PlantConstants,
     PlantState,
     plant_constants,
 )
@@ -130,23 +129,23 @@ def speed_bound(p: SlewingParams, n_motors: int) -> float:
     return 1e3 * max(p.max_motor_speed_rad_per_s(max(n_motors, 1)), 1.0)
 
 
-class _Setup(NamedTuple):
-    clock: Clock
-    n_ticks: int
-    n_motors: int
-    constants: PlantConstants
-    displacement_m3_per_rad: float
-    gear_ratio: float
-    inner_period_s: float
-
-
-def _setup(p: SlewingParams, s: StepScenario) -> _Setup:
-    """What both engines derive from the parameters and the scenario before the loop."""
-    clock = s.clock
-    n_motors = healthy_count(p, s.healthy_motors)
-    return _Setup(clock, clock.ticks_for(s.duration_s), n_motors, plant_constants(p),
-                  p.total_displacement_m3_per_rad(n_motors), p.motor.gear_ratio,
-                  clock.inner_period_s)
+def step_loop_config(
+    p: SlewingParams, clock: Clock, healthy_motors: int, *, n_ticks: int, optimize: bool,
+    load_torque_Nm: float, command_delay_periods: int = 0, first_tick: int = 0,
+    outer_updates: bool = True, record: bool = True,
+) -> StepLoop:
+    """The :class:`~azimuthsim.slewing.kernels.StepLoop` record of a parameter set, a clock and
+    the healthy motors: what every driver of ``step_loop`` (this scheduler, the FMU) hands it."""
+    near, far = gain_sets(p.controller)
+    return StepLoop(
+        optimize=bool(optimize), gear_ratio=p.motor.gear_ratio,
+        threshold_rad=p.controller.schedule_threshold_rad, near=near, far=far,
+        swash_limit_rad=swash_limit(p, healthy_motors), load_torque_Nm=float(load_torque_Nm),
+        displacement_m3_per_rad=p.total_displacement_m3_per_rad(healthy_motors),
+        inner_period_ns=clock.inner_period_ns, substeps=p.numerics.substeps,
+        ratio=clock.ratio, n_ticks=n_ticks, speed_bound_rad_per_s=speed_bound(p, healthy_motors),
+        command_delay_periods=command_delay_periods, first_tick=first_tick,
+        outer_updates=outer_updates, record=record)
 
 
 def _simulate_step_compiled(p: SlewingParams, s: StepScenario) -> SlewingRun:
@@ -196,26 +195,19 @@ def _drive(p: SlewingParams, s: StepScenario, setpoint: Setpoint | float,
            loop: Callable[..., int], advance: Advance | None) -> SlewingRun:
     """Set up, run ``loop`` (step_loop as Python or compiled) and turn its rows into a run.
     ``setpoint``: theta_d(t), or one value for the whole run."""
-    from azimuthsim.slewing.pd_controller import gain_sets
-
-    clock, n_ticks, n_motors, c, disp, k_gear, _h = _setup(p, s)
-    near, far = gain_sets(p.controller)
+    clock = s.clock
+    n_ticks = clock.ticks_for(s.duration_s)
+    cfg = step_loop_config(p, clock, healthy_count(p, s.healthy_motors), n_ticks=n_ticks,
+                           optimize=s.optimize, load_torque_Nm=s.load_torque_Nm,
+                           command_delay_periods=s.command_delay_periods)
     rows = n_ticks + 1
     # clock.time_s(k) = k * T_ns / 1e9, vectorised: exact int64 products, one rounding each
     time_s = np.arange(rows, dtype=np.int64) * clock.inner_period_ns / NS_PER_S
     sp = (np.full(rows, setpoint) if isinstance(setpoint, float)
           else np.array([setpoint(float(t)) for t in time_s]))
     out = np.empty((8, rows))
-    x = np.array([0.0, 0.0, 0.0, k_gear * s.initial_azimuth_rad])
-    cfg = StepLoop(
-        optimize=bool(s.optimize), gear_ratio=k_gear,
-        threshold_rad=p.controller.schedule_threshold_rad, near=near, far=far,
-        swash_limit_rad=swash_limit(p, n_motors), load_torque_Nm=float(s.load_torque_Nm),
-        displacement_m3_per_rad=disp, inner_period_ns=clock.inner_period_ns,
-        substeps=p.numerics.substeps, ratio=clock.ratio, n_ticks=n_ticks,
-        speed_bound_rad_per_s=speed_bound(p, n_motors),
-        command_delay_periods=s.command_delay_periods, first_tick=0, outer_updates=True,
-        record=True)
+    x = np.array([0.0, 0.0, 0.0, cfg.gear_ratio * s.initial_azimuth_rad])
+    c = plant_constants(p)
     kw = {"setpoint_rad": sp, "cfg": cfg, "c": c, "x": x, "command": np.full(4, np.nan),
           "out": out}
     stop = loop(**kw) if advance is None else loop(**kw, advance=advance)
@@ -223,7 +215,8 @@ def _drive(p: SlewingParams, s: StepScenario, setpoint: Setpoint | float,
         raise DivergenceError(diagnose(p, PlantState(*(float(v) for v in x)),
                                        clock.time_s(stop + 1), clock.inner_period_s))
     th, w, q, pr, _swash, ad, db, tg = out
-    return _run_from_columns(p, disp, time_s, sp, th, w, q, pr, ad, db, tg)
+    return _run_from_columns(p, cfg.displacement_m3_per_rad, time_s, sp, th, w, q, pr, ad, db,
+                             tg)
 
 
 def diagnose(p: SlewingParams, x: PlantState, t_s: float, period_s: float) -> str:

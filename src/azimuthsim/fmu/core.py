@@ -34,18 +34,17 @@ from typing import NamedTuple
 
 import numpy as np
 
-from azimuthsim.cosim.scheduler import diagnose, speed_bound
+from azimuthsim.cosim.scheduler import diagnose, step_loop_config
 from azimuthsim.errors import DivergenceError, InputError, TimingError, finite_number
 from azimuthsim.params.schema import SlewingParams
 from azimuthsim.slewing.gear import motor_angle_from_azimuth
-from azimuthsim.slewing.kernels import StepLoop, step_loop
-from azimuthsim.slewing.pd_controller import Gains, gain_sets
+from azimuthsim.slewing.kernels import step_loop
+from azimuthsim.slewing.pd_controller import Gains
 from azimuthsim.slewing.plant import PlantState, flows, plant_constants
 from azimuthsim.slewing.slewing_system import (
     OuterCommand,
     outer_update,
     slewing_outputs,
-    swash_limit,
 )
 from azimuthsim.timing import NS_PER_S, Clock, seconds_to_ns
 
@@ -229,8 +228,6 @@ class ThrusterCore:
         n = whole_steps(step_s, clock.inner_period_ns, period_name="inner period")
         check_time(current_time_s, self.time_ns)
         u = self.check_inputs(inputs)
-        disp = p.total_displacement_m3_per_rad(u.healthy_motors)
-        near, far = gain_sets(p.controller)
         command: OuterCommand | None = self.command
         if cfg.external_outer_loop:
             # delta_beta is the controller's output; the inner loop uses phi* and the gains only
@@ -240,14 +237,10 @@ class ThrusterCore:
                 np.array([command.motor_angle_target_rad, command.delta_beta_rad,
                           command.gains.kp_rad_per_rad, command.gains.kd_rad_s_per_rad]))
         x = np.array(self.state, dtype=float)
-        cfg_loop = StepLoop(
-            optimize=cfg.optimize, gear_ratio=p.motor.gear_ratio,
-            threshold_rad=p.controller.schedule_threshold_rad, near=near, far=far,
-            swash_limit_rad=swash_limit(p, u.healthy_motors), load_torque_Nm=u.load_torque_Nm,
-            displacement_m3_per_rad=disp, inner_period_ns=clock.inner_period_ns,
-            substeps=p.numerics.substeps, ratio=clock.ratio, n_ticks=n,
-            speed_bound_rad_per_s=speed_bound(p, u.healthy_motors), command_delay_periods=0,
-            first_tick=self.tick, outer_updates=not cfg.external_outer_loop, record=False)
+        cfg_loop = step_loop_config(
+            p, clock, u.healthy_motors, n_ticks=n, optimize=cfg.optimize,
+            load_torque_Nm=u.load_torque_Nm, first_tick=self.tick,
+            outer_updates=not cfg.external_outer_loop, record=False)
         stop = step_loop(setpoint_rad=np.full(n + 1, u.azimuth_setpoint_rad), cfg=cfg_loop,
                          c=self.constants, x=x, command=held, out=_NO_ROWS)
         if stop != n:

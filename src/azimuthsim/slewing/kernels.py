@@ -31,6 +31,7 @@ from azimuthsim.slewing.plant import (
     PlantConstants,
     PlantState,
     flows,
+    is_finite,
     rk4_advance,
 )
 from azimuthsim.slewing.slewing_system import OuterCommand, outer_command
@@ -144,10 +145,7 @@ def step_loop(
         x[1] = state.pressure_Pa
         x[2] = state.motor_speed_rad_per_s
         x[3] = state.motor_angle_rad
-        if not (math.isfinite(state.swash_rad) and math.isfinite(state.pressure_Pa)
-                and math.isfinite(state.motor_speed_rad_per_s)
-                and math.isfinite(state.motor_angle_rad)) \
-                or abs(state.motor_speed_rad_per_s) > cfg.speed_bound_rad_per_s:
+        if not is_finite(state) or abs(state.motor_speed_rad_per_s) > cfg.speed_bound_rad_per_s:
             return k
     command[0] = held.motor_angle_target_rad
     command[1] = held.delta_beta_rad

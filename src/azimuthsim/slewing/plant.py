@@ -258,5 +258,8 @@ def rk4_advance(
     return PlantState(a, p, w, th)
 
 
+@jitable
 def is_finite(x: PlantState) -> bool:
-    return all(math.isfinite(v) for v in x)
+    """Every state variable finite (the divergence check of the step loop)."""
+    return (math.isfinite(x.swash_rad) and math.isfinite(x.pressure_Pa)
+            and math.isfinite(x.motor_speed_rad_per_s) and math.isfinite(x.motor_angle_rad))
