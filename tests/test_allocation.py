@@ -594,3 +594,38 @@ def test_qp_slew_meets_a_feasible_demand_the_penalised_qp_misses() -> None:
         tau, np.array([0.0, 0.0, 2.5, 0.0]), np.array([True, True, True, False]),
         np.array([0.0, 0.0, 0.0625, 0.0]))
     assert res.status == STATUS_OK
+
+
+def test_osqp_settings_are_checked_and_a_time_limit_is_refused() -> None:
+    specs = reference_layout()
+    with pytest.raises(InputError, match=r"unknown OSQP setting.*'no_such_setting'"):
+        make_allocator("qp", specs, osqp_settings={"no_such_setting": 1})
+    with pytest.raises(InputError, match="time_limit is not allowed"):
+        make_allocator("qp-slew", specs, osqp_settings={"time_limit": 0.05})
+
+
+@pytest.mark.parametrize("method", ["qp", "qp-slew"])
+def test_the_public_osqp_interface_gives_the_same_allocations(
+        method: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The adapter calls OSQP's compiled solver object directly only for the osqp versions it
+    was measured with; any other version goes through the public interface. Both paths give the
+    same allocation (to OSQP's own tolerance and the refinement after it)."""
+    from azimuthsim.dp.allocation import osqp_adapter
+
+    specs = reference_layout()
+    n = len(specs)
+    rng = np.random.default_rng(3)
+    demands = [np.array([1.8e6, 5e4, 1e7]), np.array([1.2e6, 1e5, 1e7]),
+               *(rng.uniform(-1.0, 1.0, 3) * np.array([2e6, 2e6, 6e7]) for _ in range(20))]
+    args = (np.zeros(n), np.ones(n, bool), np.full(n, 0.2))
+
+    def run() -> tuple[bool, list[np.ndarray]]:
+        al = make_allocator(method, specs, slack_weight=DEFAULT_SLACK_WEIGHT)  # the bare solver
+        return al._prob.direct, [al.allocate(t, *args).thrust_N for t in demands]  # type: ignore[attr-defined]
+
+    direct, fast = run()
+    monkeypatch.setattr(osqp_adapter, "PRIVATE_API_VERSIONS", ())
+    public, slow = run()
+    assert direct and not public
+    for a, b in zip(fast, slow, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-6 * float(np.max(np.abs(a))) + 1.0)

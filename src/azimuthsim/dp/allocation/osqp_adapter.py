@@ -83,7 +83,9 @@ class OsqpSolver:
 
     def setup(self, P: Any, q: Floats, A: Any, lo: Floats, hi: Floats,
               settings: dict[str, Any]) -> None:
-        self.check_settings(settings)
+        """Set the problem up once. ``settings`` are the caller's, checked by it with
+        :meth:`check_settings` beforehand (an InputError here would be a ValueError, which the
+        allocators treat as a failed solver)."""
         self._prob.setup(P, q, A, lo, hi, **settings)
         self._max_iter = int(settings.get("max_iter", 4000))
         solver = getattr(self._prob, "_solver", None)
