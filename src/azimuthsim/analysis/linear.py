@@ -250,10 +250,9 @@ def plant_state_space(p: SlewingParams, *, healthy_motors: int | None = None) ->
 
     (tests/test_linear.py checks the two, and the transfer functions of eqs. 8, 9, agree).
     """
-    n = p.motor.motors_installed if healthy_motors is None else healthy_motors
-    _coefficients(p, healthy_motors, leakage=True)  # validates the motor count
+    disp = _coefficients(p, healthy_motors, leakage=True).displacement  # checks the count
     c = only_viscous_friction(without_pressure_limiter(plant_constants(p)))
-    A, b = plant_jacobian(c, p.total_displacement_m3_per_rad(n))
+    A, b = plant_jacobian(c, disp)
     B = b.reshape(4, 1)
     C = np.array([
         [0.0, 0.0, 0.0, 1.0],
