@@ -211,7 +211,7 @@ class _Execution:
         if rec is not None:
             return rec
         rec = self.store.load(cid)
-        if rec is None or not (rec.ok or not self.retry_failed):
+        if rec is None or (self.retry_failed and not rec.ok):
             return None
         self.records[cid] = rec
         self.stats.cached += 1
