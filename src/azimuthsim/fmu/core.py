@@ -39,7 +39,6 @@ from azimuthsim.errors import DivergenceError, InputError, TimingError, finite_n
 from azimuthsim.params.schema import SlewingParams
 from azimuthsim.slewing.gear import motor_angle_from_azimuth
 from azimuthsim.slewing.kernels import step_loop
-from azimuthsim.slewing.pd_controller import Gains
 from azimuthsim.slewing.plant import PlantState, flows, plant_constants
 from azimuthsim.slewing.slewing_system import (
     OuterCommand,
@@ -192,7 +191,8 @@ class ThrusterCore:
         self.constants = plant_constants(p)
         self.tick = 0
         self.state = initial_state(p, config.initial_azimuth_rad)
-        self.command: OuterCommand | None = None
+        # the held outer command (phi*, delta_beta, K_P, K_D) as step_loop keeps it; NaN: none yet
+        self.command = np.full(4, math.nan)
         self.healthy_motors = p.motor.motors_installed
         self.diverged: str | None = None
 
@@ -228,14 +228,12 @@ class ThrusterCore:
         n = whole_steps(step_s, clock.inner_period_ns, period_name="inner period")
         check_time(current_time_s, self.time_ns)
         u = self.check_inputs(inputs)
-        command: OuterCommand | None = self.command
         if cfg.external_outer_loop:
             # delta_beta is the controller's output; the inner loop uses phi* and the gains only
-            command = OuterCommand(u.motor_angle_target_rad, math.nan,
-                                   Gains(u.kp_rad_per_rad, u.kd_rad_s_per_rad))
-        held = (np.full(4, math.nan) if command is None else
-                np.array([command.motor_angle_target_rad, command.delta_beta_rad,
-                          command.gains.kp_rad_per_rad, command.gains.kd_rad_s_per_rad]))
+            held = np.array([u.motor_angle_target_rad, math.nan, u.kp_rad_per_rad,
+                             u.kd_rad_s_per_rad])
+        else:
+            held = self.command.copy()  # the state changes only by a whole, accepted step
         x = np.array(self.state, dtype=float)
         cfg_loop = step_loop_config(
             p, clock, u.healthy_motors, n_ticks=n, optimize=cfg.optimize,
@@ -248,10 +246,8 @@ class ThrusterCore:
             self.diverged = diagnose(p, PlantState(*(float(v) for v in x)), t_s,
                                      clock.inner_period_s)
             raise DivergenceError(self.diverged)
-        x_new = PlantState(*(float(v) for v in x))
-        self.state = x_new
-        self.command = OuterCommand(float(held[0]), float(held[1]),
-                                    Gains(float(held[2]), float(held[3])))
+        self.state = PlantState(*(float(v) for v in x))
+        self.command = held
         self.tick += n
         self.healthy_motors = u.healthy_motors
 
