@@ -42,7 +42,7 @@ def fleet_azimuths(params: str, target_rad: float, ticks: int, *, motors_lost: i
         out[k] = fleet.azimuth_rad[0]
         if k == ticks:
             break
-        thr.advance_fleet(arrays, INNER_S)
+        assert thr.advance_fleet(arrays, k, 1, round(INNER_S * 1e9)) == -1
     return out
 
 
@@ -79,3 +79,23 @@ def test_the_fleets_plant_constants_row_round_trips() -> None:
     back = thr._plant_constants_row(np.array(c))
     assert back == c
     assert back._fields == c._fields
+
+
+def test_a_diverging_fleet_slewing_stops_with_a_diagnosis() -> None:
+    """The DP fleet's slewing runs step_loop's divergence check: a load torque far beyond what
+    the motors hold (1e7 N m at the motor shaft against a stall torque of a few hundred N m)
+    drives the motor speed past the bound, advance_fleet reports the tick, and the DP's
+    diagnosis names the thruster."""
+    from azimuthsim.dp.simulator import _diverged
+
+    spec = ThrusterSpec(name="AZ", kind="azimuth", x_m=0.0, y_m=0.0, max_thrust_N=5e5,
+                        slewing_params="fs3510-realistic")
+    fleet = thr.Fleet.build([thr.thruster_model(spec, "hydraulic")], 0.0)
+    arrays = thr.fleet_arrays(fleet, np.ones(1))
+    assert thr.advance_fleet(arrays, 0, 10, round(INNER_S * 1e9)) == -1  # at rest: no alarm
+    fleet.load_torque_Nm[0] = 1e7
+    bad = thr.advance_fleet(arrays, 10, 2000, round(INNER_S * 1e9))
+    assert 10 <= bad < 2010
+    assert abs(fleet.slewing[0, 2]) > fleet.speed_bound_rad_per_s[0]
+    message = str(_diverged(bad * INNER_S, np.zeros(6), fleet, ("AZ",)))
+    assert "slewing of AZ" in message

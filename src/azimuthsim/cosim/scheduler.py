@@ -26,10 +26,7 @@ from azimuthsim.slewing.plant import (
     PlantState,
     plant_constants,
 )
-from azimuthsim.slewing.slewing_system import (
-    slewing_outputs,
-    swash_limit,
-)
+from azimuthsim.slewing.slewing_system import slewing_outputs, speed_bound, swash_limit
 from azimuthsim.slewing.stability import rk4_stability_report
 from azimuthsim.timing import NS_PER_S, Clock
 
@@ -122,11 +119,6 @@ def simulate_step(p: SlewingParams, s: StepScenario, *, engine: str = "python") 
     if engine == "compiled":
         return _simulate_step_compiled(p, s)
     raise InputError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
-
-
-def speed_bound(p: SlewingParams, n_motors: int) -> float:
-    """|omega_M| beyond which a run is declared diverged: 1000 times the no-load top speed."""
-    return 1e3 * max(p.max_motor_speed_rad_per_s(max(n_motors, 1)), 1.0)
 
 
 def step_loop_config(

@@ -6,12 +6,13 @@ tick), and records a row at every vessel tick, from tick ``k_start`` up to (not 
 controller, allocation, slewing outer loops) and the faults (step 1) happen in Python between
 segments, at the event ticks where a segment ends.
 
-The function is plain Python over flat arrays and calls only ``@jitable`` element functions
+The function is plain Python over flat arrays and calls only ``@jitable`` functions
 (vessel.rk4_vessel_step, environment.environment_force, layout.thruster_force,
-thrusters.advance_fleet, ...). ``engine="python"`` runs it as it stands; ``engine="compiled"``
-runs :data:`dp_segment_compiled`, numba's compilation of the very same function (cached on
-disk). The only differences between the two are those of slewing.kernels.KERNEL_OPTIONS (fused
-multiply-adds, mathfn.tanh): the last bits.
+thrusters.advance_fleet and through it slewing.kernels.step_loop, ...). ``engine="python"``
+runs it as it stands; ``engine="compiled"`` runs :data:`dp_segment_compiled`, numba's
+compilation of the very same function (cached on disk). The only differences between the two
+are those of slewing.kernels.KERNEL_OPTIONS (fused multiply-adds, mathfn.tanh): the last
+bits.
 """
 
 from __future__ import annotations
@@ -176,7 +177,7 @@ fleet_slew_windows_compiled = cached_kernel(fleet_slew_windows, **KERNEL_OPTIONS
 
 
 def dp_segment(
-    k_start: int, k_stop: int, vessel_ratio: int, inner_period_s: float, x: np.ndarray,
+    k_start: int, k_stop: int, vessel_ratio: int, inner_period_ns: int, x: np.ndarray,
     vk: VesselConstants, env: EnvironmentSamples, cmd: Commands, fleet: FleetArrays,
     out: np.ndarray,
 ) -> int:
@@ -184,28 +185,32 @@ def dp_segment(
 
     At a vessel tick (k mod vessel_ratio = 0) other than k_start: record row k / vessel_ratio
     (the caller records k_start's row itself, after the faults and before its outer update),
-    then check the vessel state. Every tick: note the thrust and azimuths at t_k, advance the
-    thrusters to t_{k+1}. At a vessel tick: the thrust at t_k plus the environment at sample
-    k / vessel_ratio act on the vessel, held over the vessel period; RK4 to t_k + T_v. The
-    slewing load torques are computed at each vessel tick from the thrust, azimuths, vessel state
-    and current at t_k and held over the vessel period (the row of t_k shows the ones that acted
-    up to t_k).
+    then check the vessel state. At a vessel tick: note the thrust and azimuths at t_k; the
+    slewing load torques are computed from them, the vessel state and the current at t_k, and
+    held over the vessel period (the row of t_k shows the ones that acted up to t_k). Then the
+    thrusters advance, commands and loads held, to the next vessel tick or k_stop, whichever
+    comes first (thrusters.advance_fleet: the slewing's own tick loop). At a vessel tick,
+    finally, the thrust at t_k plus the environment at sample k / vessel_ratio act on the
+    vessel, held over the vessel period; RK4 to t_k + T_v.
 
-    Returns -1, or the tick at which the vessel state was found not finite (nothing advanced
-    beyond it).
+    Returns -1, or the tick at which the vessel state was found not finite or a thruster's
+    slewing left the physical region (nothing advanced beyond it).
     """
     f = fleet
     n = f.kind.shape[0]
+    inner_period_s = inner_period_ns / 1e9
     h_v = vessel_ratio * inner_period_s
     thrust = np.empty(n)
     az = np.empty(n)
-    for k in range(k_start, k_stop):
+    k = k_start
+    while k < k_stop:
         vessel_tick = k % vessel_ratio == 0
         kv = k // vessel_ratio
-        for i in range(n):
-            thrust[i] = thrust_from_speed(f.shaft_speed_fraction[i], f.max_thrust_N[i])
-            az[i] = f.azimuth_rad[i]
+        span = min(k_stop, (kv + 1) * vessel_ratio) - k
         if vessel_tick:
+            for i in range(n):
+                thrust[i] = thrust_from_speed(f.shaft_speed_fraction[i], f.max_thrust_N[i])
+                az[i] = f.azimuth_rad[i]
             e = environment_force(env.wind_speed_m_per_s[kv], env.wind_from_n_rad[kv],
                                   env.wave_from_n_rad[kv], env.wave_drift_m2[kv], x[2], x[3],
                                   x[4], vk)
@@ -218,7 +223,9 @@ def dp_segment(
             for j in range(6):
                 if not math.isfinite(x[j]):
                     return k
-        advance_fleet(f, inner_period_s)
+        bad = advance_fleet(f, k, span, inner_period_ns)
+        if bad >= 0:
+            return bad
         if vessel_tick:
             force = fleet_force(f.kind, thrust, az, f.fixed_angle_rad, f.x_m, f.y_m)
             y = rk4_vessel_step(x[0], x[1], x[2], x[3], x[4], x[5], force[0] + e[0],
@@ -226,6 +233,7 @@ def dp_segment(
                                 env.current_n_m_per_s[kv, 1], vk, h_v)
             for j in range(6):
                 x[j] = y[j]
+        k += span
     return -1
 
 

@@ -263,15 +263,31 @@ def simulate_dp(
             if progress is not None and k % report_every < clock.ratio:
                 progress(t)
         # 4.-5. thrusters, vessel and rows up to the next event
-        bad = segment(k_start=k, k_stop=ticks[idx + 1], vessel_ratio=nv, inner_period_s=h_in,
+        bad = segment(k_start=k, k_stop=ticks[idx + 1], vessel_ratio=nv,
+                      inner_period_ns=clock.inner_period_ns,
                       x=x, vk=vk, env=env_samples, cmd=cmd, fleet=arrays, out=out)
         if bad >= 0:
-            raise _diverged(clock.time_s(bad), x)
+            raise _diverged(clock.time_s(bad), x, fleet, names)
     cols = {c: np.ascontiguousarray(out[:, j]) for j, c in enumerate(column_names(names))}
     return DPRun(sc, thrusters, allocator, cols, names)
 
 
-def _diverged(t_s: float, x: np.ndarray) -> DivergenceError:
+def _diverged(t_s: float, x: np.ndarray, fleet: thr.Fleet | None = None,
+              names: tuple[str, ...] = ()) -> DivergenceError:
+    """The diagnosis: which thruster's slewing left the physical region (step_loop's check),
+    or else the vessel state."""
+    if fleet is not None:
+        for i, name in enumerate(names):
+            s = fleet.slewing[i]
+            if fleet.kind[i] == thr.HYDRAULIC_AZIMUTH and (
+                    not np.all(np.isfinite(s))
+                    or abs(s[2]) > fleet.speed_bound_rad_per_s[i]):
+                return DivergenceError(
+                    f"DP simulation diverged at t = {t_s:g} s: the slewing of {name} left the "
+                    f"physical region (swash {s[0]:.3g} rad, pressure {s[1]:.3g} Pa, motor "
+                    f"speed {s[2]:.3g} rad/s; bound {fleet.speed_bound_rad_per_s[i]:.3g} rad/s)"
+                    " - a load torque beyond what the set can hold, or an inner period too "
+                    "long for the set's integrator (docs/numerics.md)")
     return DivergenceError(f"DP simulation diverged at t = {t_s:g} s (vessel state "
                            f"{x[:3].tolist()}, {x[3:].tolist()})")
 

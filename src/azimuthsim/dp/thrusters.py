@@ -22,7 +22,10 @@ tick and held, plus the set's own friction (slewing.motors).
 The thrusters of a vessel are held together as a :class:`Fleet`: one array per state variable
 and per constant, thruster i in row i, so that the inner loop (:func:`advance_fleet`) is the
 same function for the readable path (called from Python) and the compiled DP kernel
-(dp.kernels). The outer-rate parts (:meth:`Fleet.outer_step`, faults) stay in Python.
+(dp.kernels). The slewing of a hydraulic azimuth there is ``slewing.kernels.step_loop``, the
+one schedule of ``simulate_step`` and the FMU, run with the command held from outside (the DP's
+outer loop, :meth:`Fleet.outer_step`). The outer-rate parts (:meth:`Fleet.outer_step`, faults)
+stay in Python.
 """
 
 from __future__ import annotations
@@ -38,9 +41,10 @@ from azimuthsim.jit import jitable
 from azimuthsim.params import load_params
 from azimuthsim.params.schema import SlewingParams
 from azimuthsim.slewing.gear import azimuth_from_motor_angle
-from azimuthsim.slewing.pd_controller import Gains, swash_command
-from azimuthsim.slewing.plant import PlantConstants, PlantState, plant_constants, rk4_advance
-from azimuthsim.slewing.slewing_system import outer_update, swash_limit
+from azimuthsim.slewing.kernels import StepLoop, step_loop
+from azimuthsim.slewing.pd_controller import Gains
+from azimuthsim.slewing.plant import PlantConstants, PlantState, plant_constants
+from azimuthsim.slewing.slewing_system import outer_update, speed_bound, swash_limit
 
 RHO_WATER_KG_PER_M3 = 1025.0
 
@@ -126,12 +130,11 @@ class Fleet:
     available: np.ndarray  # float 1.0 / 0.0
     healthy_motors: np.ndarray  # int64
     displacement_m3_per_rad: np.ndarray  # D_M of the healthy motors
+    speed_bound_rad_per_s: np.ndarray  # |omega_M| beyond which the slewing has diverged
     load_torque_Nm: np.ndarray  # T_L at the motor shaft (steering load), held per vessel tick
     # held commands (outer rate)
     shaft_speed_cmd: np.ndarray
-    motor_angle_target_rad: np.ndarray
-    kp_rad_per_rad: np.ndarray
-    kd_rad_s_per_rad: np.ndarray
+    slewing_command: np.ndarray  # (n, 4): step_loop's held command (target, delta_beta, kp, kd)
 
     @classmethod
     def build(cls, models: list[ThrusterModel], azimuth_rad: float) -> Fleet:
@@ -151,8 +154,8 @@ class Fleet:
             intact_swash_limit_rad=z(), shaft_speed_fraction=z(), azimuth_rad=z(),
             slewing=np.zeros((n, 4)), available=np.ones(n),
             healthy_motors=np.zeros(n, dtype=np.int64), displacement_m3_per_rad=z(),
-            load_torque_Nm=z(), shaft_speed_cmd=z(), motor_angle_target_rad=z(),
-            kp_rad_per_rad=z(), kd_rad_s_per_rad=z())
+            speed_bound_rad_per_s=z(), load_torque_Nm=z(), shaft_speed_cmd=z(),
+            slewing_command=np.zeros((n, 4)))
         for i, m in enumerate(models):
             s = m.spec
             f.x_m[i], f.y_m[i], f.max_thrust_N[i] = s.x_m, s.y_m, s.max_thrust_N
@@ -180,6 +183,7 @@ class Fleet:
                 f.displacement_m3_per_rad[i] = p.total_displacement_m3_per_rad(
                     p.motor.motors_installed)
                 f.intact_displacement_m3_per_rad[i] = f.displacement_m3_per_rad[i]
+                f.speed_bound_rad_per_s[i] = speed_bound(p, p.motor.motors_installed)
                 f.intact_swash_limit_rad[i] = f.swash_limit_rad[i]
                 f.kp_far_rad_per_rad[i] = p.controller.kp_far_rad_per_rad
                 f.kd_far_rad_s_per_rad[i] = p.controller.kd_far_rad_s_per_rad
@@ -201,6 +205,7 @@ class Fleet:
             self.displacement_m3_per_rad[i] = p.total_displacement_m3_per_rad(
                 int(self.healthy_motors[i]))
             self.swash_limit_rad[i] = swash_limit(p, int(self.healthy_motors[i]))
+            self.speed_bound_rad_per_s[i] = speed_bound(p, int(self.healthy_motors[i]))
 
     def outer_step(self, azimuth_setpoint_rad: np.ndarray, shaft_speed_cmd: np.ndarray) -> None:
         """At an outer tick: hold the propeller commands; ideal azimuths jump to their setpoint;
@@ -225,9 +230,8 @@ class Fleet:
             turn = rotation_avoiding(now, float(azimuth_setpoint_rad[i]),
                                      active_sectors(m.spec, up))
             cmd = outer_update(now + turn, float(self.slewing[i, 3]), False, m.slewing_params)
-            self.motor_angle_target_rad[i] = cmd.motor_angle_target_rad
-            self.kp_rad_per_rad[i] = cmd.gains.kp_rad_per_rad
-            self.kd_rad_s_per_rad[i] = cmd.gains.kd_rad_s_per_rad
+            self.slewing_command[i] = (cmd.motor_angle_target_rad, cmd.delta_beta_rad,
+                                       cmd.gains.kp_rad_per_rad, cmd.gains.kd_rad_s_per_rad)
 
 
 @jitable
@@ -262,11 +266,10 @@ class FleetArrays(NamedTuple):
     slewing: np.ndarray
     available: np.ndarray
     displacement_m3_per_rad: np.ndarray
+    speed_bound_rad_per_s: np.ndarray
     load_torque_Nm: np.ndarray
     shaft_speed_cmd: np.ndarray
-    motor_angle_target_rad: np.ndarray
-    kp_rad_per_rad: np.ndarray
-    kd_rad_s_per_rad: np.ndarray
+    slewing_command: np.ndarray
 
 
 def fleet_arrays(fleet: Fleet, decay: np.ndarray) -> FleetArrays:
@@ -276,30 +279,43 @@ def fleet_arrays(fleet: Fleet, decay: np.ndarray) -> FleetArrays:
 
 
 @jitable
-def advance_fleet(f: FleetArrays, period_s: float) -> None:
-    """Advance every thruster by one inner period, in place: propeller-speed lag (exact for the
-    held command; unavailable thrusters spin down) and, for a hydraulic azimuth, the slewing
-    PD (eq. 11 on the held outer command; zero swash command when unavailable) and the plant
-    (the set's integrator, the held load torque T_L), the azimuth following through the gear
-    (eq. 15)."""
+def advance_fleet(f: FleetArrays, first_tick: int, n_ticks: int, inner_period_ns: int) -> int:
+    """Advance every thruster by ``n_ticks`` inner periods from absolute tick ``first_tick``, in
+    place, with the commands and the load torques held over the span: the propeller-speed lag
+    (exact for the held command; unavailable thrusters spin down) and, for a hydraulic azimuth,
+    ``slewing.kernels.step_loop`` with its outer loop off (the command held in
+    ``slewing_command``): the PD of eq. (11) and the set's integrator each tick, the azimuth
+    following through the gear (eq. 15). An unavailable azimuth gets a zero swash command
+    (eq. 11's saturation at 0) and drifts to rest.
+
+    Returns -1, or the absolute tick whose advance took a thruster's slewing out of the
+    physical region (step_loop's divergence check; that thruster's state is then the one it
+    reached, the others are advanced over the whole span).
+    """
     for i in range(f.kind.shape[0]):
-        up = f.available[i] > 0.5
-        target = f.shaft_speed_cmd[i] if up else 0.0
-        f.shaft_speed_fraction[i] = propeller_speed_step(f.shaft_speed_fraction[i], target,
-                                                         f.decay[i])
+        target = f.shaft_speed_cmd[i] if f.available[i] > 0.5 else 0.0
+        for _ in range(n_ticks):
+            f.shaft_speed_fraction[i] = propeller_speed_step(f.shaft_speed_fraction[i], target,
+                                                             f.decay[i])
+    bad = -1
+    no_setpoint = np.zeros(1)
+    no_record = np.zeros((8, 1))
+    for i in range(f.kind.shape[0]):
         if f.kind[i] != HYDRAULIC_AZIMUTH:
             continue
-        s = f.slewing
-        alpha_d = 0.0
-        if up:
-            alpha_d = swash_command(f.motor_angle_target_rad[i], s[i, 3], s[i, 2],
-                                    Gains(f.kp_rad_per_rad[i], f.kd_rad_s_per_rad[i]),
-                                    f.swash_limit_rad[i])
-        x = rk4_advance(PlantState(s[i, 0], s[i, 1], s[i, 2], s[i, 3]), alpha_d,
-                        f.load_torque_Nm[i], f.displacement_m3_per_rad[i],
-                        _plant_constants_row(f.plant[i]), period_s, f.substeps[i])
-        s[i, 0] = x.swash_rad
-        s[i, 1] = x.pressure_Pa
-        s[i, 2] = x.motor_speed_rad_per_s
-        s[i, 3] = x.motor_angle_rad
-        f.azimuth_rad[i] = azimuth_from_motor_angle(x.motor_angle_rad, f.gear_ratio[i])
+        near = Gains(f.slewing_command[i, 2], f.slewing_command[i, 3])  # unused: no outer loop
+        limit = f.swash_limit_rad[i] if f.available[i] > 0.5 else 0.0
+        cfg = StepLoop(
+            optimize=False, gear_ratio=f.gear_ratio[i], threshold_rad=0.0, near=near, far=near,
+            swash_limit_rad=limit,
+            load_torque_Nm=f.load_torque_Nm[i],
+            displacement_m3_per_rad=f.displacement_m3_per_rad[i],
+            inner_period_ns=inner_period_ns, substeps=f.substeps[i], ratio=1, n_ticks=n_ticks,
+            speed_bound_rad_per_s=f.speed_bound_rad_per_s[i], command_delay_periods=0,
+            first_tick=first_tick, outer_updates=False, record=False)
+        done = step_loop(setpoint_rad=no_setpoint, cfg=cfg, c=_plant_constants_row(f.plant[i]),
+                         x=f.slewing[i], command=f.slewing_command[i], out=no_record)
+        f.azimuth_rad[i] = azimuth_from_motor_angle(f.slewing[i, 3], f.gear_ratio[i])
+        if done < n_ticks and (bad < 0 or first_tick + done < bad):
+            bad = first_tick + done
+    return bad

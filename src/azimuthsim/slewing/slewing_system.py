@@ -70,6 +70,12 @@ def swash_limit(p: SlewingParams, healthy_motors: int) -> float:
                                p.controller.motor_speed_limit_rad_per_s)
 
 
+def speed_bound(p: SlewingParams, n_motors: int) -> float:
+    """|omega_M| beyond which a run is declared diverged: 1000 times the no-load top speed
+    (step_loop's divergence check, for every driver of it)."""
+    return 1e3 * max(p.max_motor_speed_rad_per_s(max(n_motors, 1)), 1.0)
+
+
 def inner_update(
     command: OuterCommand, motor_angle_rad: float, motor_speed_rad_per_s: float,
     swash_limit_rad: float,
