@@ -131,7 +131,7 @@ def _paper_toml() -> str:
         (lambda t: t.replace("gear_ratio = 695.0", "gear_ratio = "), "not valid TOML"),
         (lambda t: t.replace("gear_ratio = 695.0", 'gear_ratio = "695"'), "motor.gear_ratio"),
         (lambda t: t.replace("gear_ratio = 695.0", "gear_ratio = nan"), "motor.gear_ratio"),
-        (lambda t: t.replace("gear_ratio = 695.0", ""), "missing parameter motor.gear_ratio"),
+        (lambda t: t.replace("gear_ratio = 695.0", ""), "missing key motor.gear_ratio"),
     ],
 )
 def test_bad_parameter_files(tmp_path: Path, edit: object, needle: str) -> None:

@@ -162,7 +162,7 @@ BAD_SCENARIOS = [
     ({"APPEND": "\nbogus = 1\n"}, "unknown key"),
     ({"[noise]": "[noise]\nvelocity_std = 1.0"}, "unknown key noise.velocity_std"),
     ({"inner_period_s = 0.01": "inner_period_s = 0.03"}, "integer multiple"),
-    ({"vessel_period_s = 0.1": "vessel_period_s = 0.25"}, "vessel period"),
+    ({"vessel_period_s = 0.1": "vessel_period_s = 0.25"}, "timing.vessel_period_s"),
     ({"duration_s = 1200.0": "duration_s = -5.0"}, "duration_s"),
     ({'layout = "hysy286"': 'layout = "nowhere.toml"'}, "unknown thruster layout"),
     ({"APPEND": '\n[[fault]]\ntime_s = 10.0\nthruster = "XX"\nkind = "thruster-lost"\n'},

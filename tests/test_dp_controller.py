@@ -546,13 +546,13 @@ def test_controller_from_table() -> None:
     assert p.surge_natural_frequency_rad_per_s == 0.05
     assert p.wind_feedforward is False
     assert p.reference_substeps == 8
-    with pytest.raises(ParameterError, match=r"unknown parameter controller\.kp_typo"):
+    with pytest.raises(ParameterError, match=r"unknown key controller\.kp_typo"):
         controller_from_table({"kp_typo": 1.0})
-    with pytest.raises(ParameterError, match="unknown parameter"):  # SI angle keys: edge only
+    with pytest.raises(ParameterError, match="unknown key"):  # SI angle keys: edge only
         controller_from_table({"reference_max_yaw_rate_rad_per_s": 0.01})
     with pytest.raises(ParameterError, match=r"deg_per_s = -1 deg/s is out of range"):
         controller_from_table({"reference_max_yaw_rate_deg_per_s": -1})
-    with pytest.raises(ParameterError, match="finite number"):
+    with pytest.raises(ParameterError, match=r"must be a number \(deg/s\)"):
         controller_from_table({"reference_max_yaw_rate_deg_per_s": "fast"})
     with pytest.raises(ParameterError, match="must be a number"):
         controller_from_table({"sway_damping": "high"})

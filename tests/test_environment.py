@@ -59,8 +59,8 @@ def test_table_is_converted_to_si_with_its_conventions() -> None:
 
 
 @pytest.mark.parametrize(("table", "needle"), [
-    ({"current_speed_knots": 1.0}, r"unknown key environment\.current_speed_knots \(allowed: "
-                                   r"current_speed_m_per_s, "),
+    ({"current_speed_knots": 1.0}, r"unknown key environment\.current_speed_knots \(allowed "
+                                   r"in \[environment\]: .*current_speed_m_per_s, "),
     ({"significant_wave_height_m": -1.0, "peak_period_s": 8.0},
      r"environment\.significant_wave_height_m = -1\.0 m is out of range"),
     ({"wind_speed_m_per_s": float("nan")}, r"environment\.wind_speed_m_per_s must be finite"),
@@ -76,7 +76,7 @@ def test_table_is_converted_to_si_with_its_conventions() -> None:
     ({"change": [{"time_s": 1.0, "rotate_deg": 9.0, "ramp_s": 1.0, "spin": 1}]},
      r"unknown key environment\.change\[0\]\.spin"),
     ({"change": [{"time_s": 1.0, "rotate_deg": 9.0, "ramp_s": -1.0}]},
-     r"environment\.change\.ramp_s = -1\.0 s is out of range"),
+     r"environment\.change\[0\]\.ramp_s = -1\.0 s is out of range"),
     ({"change": [{"time_s": float("nan"), "rotate_deg": 9.0, "ramp_s": 1.0}]},
      r"change\[0\]\.time_s must be finite"),
 ])

@@ -74,3 +74,26 @@ def test_ctrl_c_stops_a_dp_run_with_exit_130_and_no_files(tmp_path: Path, alloca
     assert stderr.strip().splitlines()[-1] == "azimuthsim: interrupted"
     assert "Traceback" not in stderr
     assert not out.exists()
+
+
+def test_a_ctrl_c_swallowed_inside_a_callback_is_not_printed_but_still_stops() -> None:
+    """Where a Ctrl-C lands inside a C callback (numba's compiler writing its disk cache),
+    Python reports the KeyboardInterrupt as an unraisable exception ("Exception ignored ...
+    Traceback"). The CLI's hook drops that report, keeps the flag that stops the run, and
+    passes every other unraisable exception on."""
+    from types import SimpleNamespace
+
+    from azimuthsim import cli_common
+
+    seen: list[object] = []
+    hook = cli_common._quiet_interrupts(seen.append)
+    try:
+        hook(SimpleNamespace(exc_value=KeyboardInterrupt()))
+        assert seen == []
+        with pytest.raises(KeyboardInterrupt):
+            cli_common.raise_if_interrupted()
+        other = SimpleNamespace(exc_value=ValueError("x"))
+        hook(other)
+        assert seen == [other]
+    finally:
+        cli_common._interrupted.clear()

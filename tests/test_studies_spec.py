@@ -81,7 +81,7 @@ def test_a_good_spec_is_typed_and_ordered() -> None:
      "grid.turn_angle_deg[1] must be a number"),
     (lambda d: d["grid"].update(healthy_motors=[6, 2.5]),
      "grid.healthy_motors[1] must be an integer"),
-    (lambda d: d["base"].update(duration_s=-1.0), "base.duration_s = -1.0 is out of range"),
+    (lambda d: d["base"].update(duration_s=-1.0), "base.duration_s = -1.0 s is out of range"),
     (lambda d: d["base"].update(model="fmu"), "base.model = 'fmu' is not allowed"),
     (lambda d: d["base"].update(turn_angle_deg=10.0), "turn_angle_deg is given in both"),
     (lambda d: d.update(metrics=["speed"]), "unknown metric 'speed'"),

@@ -107,11 +107,11 @@ def test_bad_values_are_rejected(ship: VesselParams, section: str, key: str, val
 def test_unknown_and_missing_keys_are_rejected(ship: VesselParams, tmp_path: Path) -> None:
     d = vessel_to_dict(ship)
     d["wind"]["colour"] = 1.0
-    with pytest.raises(ParameterError, match=r"unknown parameter wind\.colour"):
+    with pytest.raises(ParameterError, match=r"unknown key wind\.colour"):
         vessel_from_dict(d)
     d = vessel_to_dict(ship)
     del d["hull"]["draught_m"]
-    with pytest.raises(ParameterError, match=r"missing parameter hull\.draught_m"):
+    with pytest.raises(ParameterError, match=r"missing key hull\.draught_m"):
         vessel_from_dict(d)
     d = vessel_to_dict(ship)
     d["extras"] = {}

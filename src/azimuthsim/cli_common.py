@@ -51,6 +51,21 @@ def _on_sigint(signum: int, frame: Any) -> None:
     raise KeyboardInterrupt
 
 
+def _quiet_interrupts(previous: Any) -> Any:
+    """An unraisable-exception hook that drops the KeyboardInterrupt of a Ctrl-C (swallowed
+    inside a callback, e.g. numba's compiler writing its cache: Python would print it as
+    "Exception ignored ... Traceback") and hands every other one to ``previous``; the flag
+    set by the handler still stops the run."""
+
+    def hook(unraisable: Any) -> None:
+        if isinstance(unraisable.exc_value, KeyboardInterrupt):
+            _interrupted.set()
+            return
+        previous(unraisable)
+
+    return hook
+
+
 def raise_if_interrupted() -> None:
     if _interrupted.is_set():
         raise KeyboardInterrupt
@@ -69,6 +84,8 @@ def user_errors(func: F) -> F:
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         main = threading.current_thread() is threading.main_thread()
         previous = signal.signal(signal.SIGINT, _on_sigint) if main else None
+        previous_hook = sys.unraisablehook
+        sys.unraisablehook = _quiet_interrupts(previous_hook)
         try:
             result = func(*args, **kwargs)
             raise_if_interrupted()
@@ -80,6 +97,7 @@ def user_errors(func: F) -> F:
         finally:
             if main:
                 signal.signal(signal.SIGINT, previous)
+            sys.unraisablehook = previous_hook
             _interrupted.clear()
 
     return wrapper  # type: ignore[return-value]

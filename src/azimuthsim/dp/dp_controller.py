@@ -54,14 +54,22 @@ from __future__ import annotations
 
 import math
 import numbers
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
 
-from azimuthsim.errors import InputError, ParameterError, finite_number
+from azimuthsim.errors import InputError, ParameterError
 from azimuthsim.jit import cached_kernel, jitable
-from azimuthsim.params.schema import describe_range
+from azimuthsim.params.fields import (
+    Edge,
+    Validated,
+    flag,
+    integer,
+    quantity,
+    read_table,
+    table_keys,
+)
 from azimuthsim.slewing.azimuth_optimizer import shortest_rotation
 from azimuthsim.units import RAD_PER_DEG, Floats, deg
 
@@ -87,105 +95,63 @@ _TWO_PI = 2.0 * math.pi
 _S = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
 
 
-def _dspec(default: Any, unit: str, doc: str, low: float, high: float = math.inf, *,
-           low_open: bool = True, high_open: bool = False) -> Any:
-    """Field metadata as :func:`azimuthsim.params.schema.spec` (unit, doc, range), with a
-    tuning default."""
-    return field(default=default, metadata={
-        "unit": unit, "doc": doc, "range": (low, high, low_open, high_open)})
-
-
-def _bool_field(default: bool, doc: str) -> Any:
-    return field(default=default, metadata={"unit": "-", "doc": doc, "range": None})
-
-
 @dataclass(frozen=True, kw_only=True, slots=True)
-class DPControllerParams:
+class DPControllerParams(Validated):
     """Tuning of the DP controller (SI). Defaults: a ~140 m offshore construction vessel."""
 
-    reference_position_natural_frequency_rad_per_s: float = _dspec(
-        DEFAULT_REFERENCE_NATURAL_FREQUENCY_RAD_PER_S, "rad/s",
-        "w of the reference model (R1) for north and east (shared: straight-line moves)", 0.0, 1.0,
-    )
-    reference_position_damping: float = _dspec(
-        DEFAULT_REFERENCE_DAMPING, "-", "zeta of (R1) for north and east (>= 1: no overshoot)",
-        0.0, 10.0,
-    )
-    reference_heading_natural_frequency_rad_per_s: float = _dspec(
-        DEFAULT_REFERENCE_NATURAL_FREQUENCY_RAD_PER_S, "rad/s", "w of (R1) for the heading",
-        0.0, 1.0,
-    )
-    reference_heading_damping: float = _dspec(
-        DEFAULT_REFERENCE_DAMPING, "-", "zeta of (R1) for the heading", 0.0, 10.0,
-    )
-    reference_max_speed_m_per_s: float = _dspec(
-        DEFAULT_REFERENCE_MAX_SPEED_M_PER_S, "m/s",
-        "limit of the reference's horizontal speed |(N', E')| (R4)", 0.0, 20.0,
-    )
-    reference_max_yaw_rate_rad_per_s: float = _dspec(
-        DEFAULT_REFERENCE_MAX_YAW_RATE_RAD_PER_S, "rad/s",
-        "limit of the reference's rate of turn |psi_d'| (R4)", 0.0, 1.0,
-    )
-    reference_substeps: int = _dspec(
-        DEFAULT_REFERENCE_SUBSTEPS, "-", "RK4 substeps of the reference model per dp_update",
-        1, 10_000, low_open=False,
-    )
-    surge_natural_frequency_rad_per_s: float = _dspec(
-        DEFAULT_PID_NATURAL_FREQUENCY_RAD_PER_S, "rad/s", "w_n of the PID in surge", 0.0, 2.0,
-    )
-    sway_natural_frequency_rad_per_s: float = _dspec(
-        DEFAULT_PID_NATURAL_FREQUENCY_RAD_PER_S, "rad/s", "w_n of the PID in sway", 0.0, 2.0,
-    )
-    yaw_natural_frequency_rad_per_s: float = _dspec(
-        DEFAULT_PID_NATURAL_FREQUENCY_RAD_PER_S, "rad/s", "w_n of the PID in yaw", 0.0, 2.0,
-    )
-    surge_damping: float = _dspec(DEFAULT_PID_DAMPING, "-", "zeta of the PID in surge", 0.0, 10.0)
-    sway_damping: float = _dspec(DEFAULT_PID_DAMPING, "-", "zeta of the PID in sway", 0.0, 10.0)
-    yaw_damping: float = _dspec(DEFAULT_PID_DAMPING, "-", "zeta of the PID in yaw", 0.0, 10.0)
-    integral_time_ratio: float = _dspec(
-        DEFAULT_INTEGRAL_TIME_RATIO, "-",
-        "T_i * w_n: Ki = Kp w_n / ratio ([F21]: 10)", 1.0, 1e6, low_open=False,
-    )
-    integral_limit_surge_N: float = _dspec(
-        DEFAULT_INTEGRAL_LIMIT_SURGE_N, "N", "anti-windup clamp of the integral action in surge",
-        0.0, 1e10, low_open=False,
-    )
-    integral_limit_sway_N: float = _dspec(
-        DEFAULT_INTEGRAL_LIMIT_SWAY_N, "N", "anti-windup clamp of the integral action in sway",
-        0.0, 1e10, low_open=False,
-    )
-    integral_limit_yaw_Nm: float = _dspec(
-        DEFAULT_INTEGRAL_LIMIT_YAW_NM, "N*m", "anti-windup clamp of the integral action in yaw",
-        0.0, 1e13, low_open=False,
-    )
-    wind_feedforward: bool = _bool_field(True, "cancel the wind force estimate (C6)")
-    reference_feedforward: bool = _bool_field(
-        True, "add M nu_d' + D nu_d from the reference model (C5)"
-    )
+    SECTION = SECTION
 
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            unit = f.metadata.get("unit", "")
-            where = f"{SECTION}.{f.name}"
-            if f.type in ("bool", bool):
-                if not isinstance(value, bool):
-                    raise ParameterError(f"{where} must be true or false, got {value!r}")
-                continue
-            if f.type in ("int", int):
-                if isinstance(value, bool) or not isinstance(value, int):
-                    raise ParameterError(f"{where} must be an integer ({unit}), got {value!r}")
-            else:
-                if isinstance(value, bool) or not isinstance(value, int | float):
-                    raise ParameterError(f"{where} must be a number ({unit}), got {value!r}")
-                if not math.isfinite(value):
-                    raise ParameterError(f"{where} must be finite ({unit}), got {value!r}")
-                object.__setattr__(self, f.name, float(value))
-            rng = f.metadata["range"]
-            if not _in_range(float(value), rng):
-                raise ParameterError(
-                    f"{where} = {value!r} {unit} is out of range: allowed {describe_range(rng)}"
-                )
+    reference_position_natural_frequency_rad_per_s: float = quantity(
+        "rad/s", "w of the reference model (R1) for north and east (shared: straight-line "
+        "moves)", 0.0, 1.0, default=DEFAULT_REFERENCE_NATURAL_FREQUENCY_RAD_PER_S)
+    reference_position_damping: float = quantity(
+        "-", "zeta of (R1) for north and east (>= 1: no overshoot)", 0.0, 10.0,
+        default=DEFAULT_REFERENCE_DAMPING)
+    reference_heading_natural_frequency_rad_per_s: float = quantity(
+        "rad/s", "w of (R1) for the heading", 0.0, 1.0,
+        default=DEFAULT_REFERENCE_NATURAL_FREQUENCY_RAD_PER_S)
+    reference_heading_damping: float = quantity(
+        "-", "zeta of (R1) for the heading", 0.0, 10.0, default=DEFAULT_REFERENCE_DAMPING)
+    reference_max_speed_m_per_s: float = quantity(
+        "m/s", "limit of the reference's horizontal speed |(N', E')| (R4)", 0.0, 20.0,
+        default=DEFAULT_REFERENCE_MAX_SPEED_M_PER_S)
+    reference_max_yaw_rate_rad_per_s: float = quantity(
+        "rad/s", "limit of the reference's rate of turn |psi_d'| (R4)", 0.0, 1.0,
+        default=DEFAULT_REFERENCE_MAX_YAW_RATE_RAD_PER_S,
+        edge=Edge("reference_max_yaw_rate_deg_per_s", RAD_PER_DEG, "deg/s"))
+    reference_substeps: int = integer(
+        "-", "RK4 substeps of the reference model per dp_update", 1, 10_000,
+        default=DEFAULT_REFERENCE_SUBSTEPS)
+    surge_natural_frequency_rad_per_s: float = quantity(
+        "rad/s", "w_n of the PID in surge", 0.0, 2.0,
+        default=DEFAULT_PID_NATURAL_FREQUENCY_RAD_PER_S)
+    sway_natural_frequency_rad_per_s: float = quantity(
+        "rad/s", "w_n of the PID in sway", 0.0, 2.0,
+        default=DEFAULT_PID_NATURAL_FREQUENCY_RAD_PER_S)
+    yaw_natural_frequency_rad_per_s: float = quantity(
+        "rad/s", "w_n of the PID in yaw", 0.0, 2.0,
+        default=DEFAULT_PID_NATURAL_FREQUENCY_RAD_PER_S)
+    surge_damping: float = quantity("-", "zeta of the PID in surge", 0.0, 10.0,
+                                    default=DEFAULT_PID_DAMPING)
+    sway_damping: float = quantity("-", "zeta of the PID in sway", 0.0, 10.0,
+                                   default=DEFAULT_PID_DAMPING)
+    yaw_damping: float = quantity("-", "zeta of the PID in yaw", 0.0, 10.0,
+                                  default=DEFAULT_PID_DAMPING)
+    integral_time_ratio: float = quantity(
+        "-", "T_i * w_n: Ki = Kp w_n / ratio ([F21]: 10)", 1.0, 1e6, low_open=False,
+        default=DEFAULT_INTEGRAL_TIME_RATIO)
+    integral_limit_surge_N: float = quantity(
+        "N", "anti-windup clamp of the integral action in surge", 0.0, 1e10, low_open=False,
+        default=DEFAULT_INTEGRAL_LIMIT_SURGE_N)
+    integral_limit_sway_N: float = quantity(
+        "N", "anti-windup clamp of the integral action in sway", 0.0, 1e10, low_open=False,
+        default=DEFAULT_INTEGRAL_LIMIT_SWAY_N)
+    integral_limit_yaw_Nm: float = quantity(
+        "N*m", "anti-windup clamp of the integral action in yaw", 0.0, 1e13, low_open=False,
+        default=DEFAULT_INTEGRAL_LIMIT_YAW_NM)
+    wind_feedforward: bool = flag("cancel the wind force estimate (C6)", default=True)
+    reference_feedforward: bool = flag("add M nu_d' + D nu_d from the reference model (C5)",
+                                       default=True)
 
     @property
     def natural_frequencies_rad_per_s(self) -> Floats:
@@ -206,25 +172,9 @@ class DPControllerParams:
                          self.integral_limit_yaw_Nm])
 
 
-def _in_range(value: float, rng: tuple[float, float, bool, bool]) -> bool:
-    low, high, low_open, high_open = rng
-    above = value > low if low_open else value >= low
-    below = value < high if high_open else value <= high
-    return above and below
-
-
-# Edge-unit keys of a scenario's [controller] table that are not the SI field names.
-_EDGE_KEYS: dict[str, tuple[str, float, str]] = {
-    "reference_max_yaw_rate_deg_per_s": ("reference_max_yaw_rate_rad_per_s", RAD_PER_DEG,
-                                         "deg/s"),
-}
-_SI_ONLY = {si for si, _, _ in _EDGE_KEYS.values()}
-
-
 def controller_keys() -> tuple[str, ...]:
     """The keys a scenario's [controller] table may hold (edge units)."""
-    names = [f.name for f in fields(DPControllerParams) if f.name not in _SI_ONLY]
-    return tuple(sorted([*names, *_EDGE_KEYS]))
+    return tuple(sorted(table_keys(DPControllerParams)))
 
 
 def controller_from_table(table: dict[str, Any]) -> DPControllerParams:
@@ -234,30 +184,7 @@ def controller_from_table(table: dict[str, Any]) -> DPControllerParams:
     (``reference_max_yaw_rate_deg_per_s``); missing keys keep their default; unknown keys and
     bad values raise :class:`ParameterError` (field, unit, allowed range).
     """
-    if not isinstance(table, dict):
-        raise ParameterError(f"[{SECTION}] must be a table of key = value pairs")
-    allowed = controller_keys()
-    unknown = sorted(set(table) - set(allowed))
-    if unknown:
-        raise ParameterError(
-            f"unknown parameter {SECTION}.{unknown[0]} (allowed in [{SECTION}]: "
-            f"{', '.join(allowed)})"
-        )
-    kwargs: dict[str, Any] = {}
-    by_name = {f.name: f for f in fields(DPControllerParams)}
-    for key, value in table.items():
-        if key not in _EDGE_KEYS:
-            kwargs[key] = value
-            continue
-        si, factor, edge_unit = _EDGE_KEYS[key]
-        finite_number(value, f"{SECTION}.{key}", ParameterError, edge_unit)
-        low, high, low_open, high_open = by_name[si].metadata["range"]
-        rng_edge = (low / factor, high / factor, low_open, high_open)
-        if not _in_range(float(value), rng_edge):
-            raise ParameterError(f"{SECTION}.{key} = {value!r} {edge_unit} is out of range: "
-                                 f"allowed {describe_range(rng_edge)}")
-        kwargs[si] = float(value) * factor
-    return DPControllerParams(**kwargs)
+    return DPControllerParams(**read_table(DPControllerParams, table, SECTION))
 
 
 # --- gains ------------------------------------------------------------------------------------

@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import MISSING, dataclass, field, fields
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -45,9 +45,8 @@ from scipy.signal import lfilter
 from azimuthsim.dp.vessel import Vec, VesselConstants, VesselParams
 from azimuthsim.errors import ParameterError, TimingError
 from azimuthsim.jit import jitable
-from azimuthsim.params.schema import INF, describe_range
+from azimuthsim.params.fields import Validated, choice, degrees, quantity, read_table, table_keys
 from azimuthsim.slewing.azimuth_optimizer import shortest_rotation
-from azimuthsim.units import deg
 
 Floats = NDArray[np.float64]
 
@@ -73,148 +72,62 @@ AIR_REFERENCE_HEIGHT_M = 10.0
 # --------------------------------------------------------------------------- parameters
 
 
-def _num(unit: str, doc: str, low: float, high: float = INF, *, default: Any = MISSING,
-         low_open: bool = True, high_open: bool = False) -> Any:
-    """A numeric field with the schema's metadata (unit, doc, range) and an optional default."""
-    return field(default=default,
-                 metadata={"unit": unit, "doc": doc, "range": (low, high, low_open, high_open)})
-
-
-def _in_range(value: float, rng: tuple[float, float, bool, bool]) -> bool:
-    low, high, low_open, high_open = rng
-    above = value > low if low_open else value >= low
-    below = value < high if high_open else value <= high
-    return above and below
-
-
-def _validate_numbers(obj: Any, where: str) -> None:
-    """Check type, finiteness and range of every numeric field; store them as float."""
-    for f in fields(obj):
-        rng = f.metadata.get("range")
-        if rng is None:
-            continue
-        value = getattr(obj, f.name)
-        unit = f.metadata["unit"]
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ParameterError(f"{where}.{f.name} must be a number ({unit}), got {value!r}")
-        if not math.isfinite(value):
-            raise ParameterError(f"{where}.{f.name} must be finite ({unit}), got {value!r}")
-        object.__setattr__(obj, f.name, float(value))
-        if not _in_range(float(value), rng):
-            raise ParameterError(f"{where}.{f.name} = {value!r} {unit} is out of range: "
-                                 f"allowed {describe_range(rng)}")
-
-
 @dataclass(frozen=True, kw_only=True, slots=True)
-class EnvironmentChange:
+class EnvironmentChange(Validated):
     """From ``time_s`` on, over ``ramp_s``: rotate every direction and scale every magnitude."""
 
-    time_s: float = _num("s", "time the change starts", 0.0, 1e9, low_open=False)
-    rotate_rad: float = _num("rad", "rotation of all directions (clockwise from above)", -INF)
-    ramp_s: float = _num("s", "duration of the linear ramp (0: a step)", 0.0, 1e9,
-                         low_open=False)
-    scale: float = _num("-", "factor on current and wind speeds and on the wave height", 0.0,
-                        10.0, default=1.0, low_open=False)
+    SECTION = "environment.change"
 
-    def __post_init__(self) -> None:
-        _validate_numbers(self, "environment.change")
+    time_s: float = quantity("s", "time the change starts", 0.0, 1e9, low_open=False)
+    rotate_rad: float = quantity("rad", "rotation of all directions (clockwise from above)",
+                                 edge=degrees("rotate_deg"))
+    ramp_s: float = quantity("s", "duration of the linear ramp (0: a step)", 0.0, 1e9,
+                             low_open=False)
+    scale: float = quantity("-", "factor on current and wind speeds and on the wave height", 0.0,
+                            10.0, default=1.0, low_open=False)
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)
-class EnvironmentParams:
+class EnvironmentParams(Validated):
     """The environment of a scenario (SI). The defaults: a calm sea (no current, wind or waves)."""
 
-    current_speed_m_per_s: float = _num("m/s", "mean current speed V_c", 0.0, 5.0, default=0.0,
-                                        low_open=False)
-    current_to_n_rad: float = _num("rad", "direction the current flows TO (from north)", -INF,
-                                   default=0.0)
-    current_variation_m_per_s: float = _num(
+    SECTION = "environment"
+
+    current_speed_m_per_s: float = quantity("m/s", "mean current speed V_c", 0.0, 5.0,
+                                            default=0.0, low_open=False)
+    current_to_n_rad: float = quantity("rad", "direction the current flows TO (from north)",
+                                       default=0.0, edge=degrees("current_direction_deg"))
+    current_variation_m_per_s: float = quantity(
         "m/s", "standard deviation of the Gauss-Markov speed variation", 0.0, 2.0, default=0.0,
         low_open=False,
     )
-    current_time_constant_s: float = _num("s", "Gauss-Markov time constant T = 1/mu", 0.0, 1e7,
-                                          default=600.0)
-    wind_speed_m_per_s: float = _num("m/s", "1-hour mean wind speed at 10 m", 0.0, 80.0,
-                                     default=0.0, low_open=False)
-    wind_from_n_rad: float = _num("rad", "direction the wind comes FROM (from north)", -INF,
-                                  default=0.0)
-    wind_gust_spectrum: str = "froya"
-    significant_wave_height_m: float = _num("m", "significant wave height H_s", 0.0, 25.0,
-                                            default=0.0, low_open=False)
-    peak_period_s: float = _num("s", "spectral peak period T_p", 1.0, 40.0, default=10.0,
-                                low_open=False)
-    wave_from_n_rad: float = _num("rad", "direction the waves come FROM (from north)", -INF,
-                                  default=0.0)
-    wave_jonswap_gamma: float = _num("-", "JONSWAP peak enhancement factor gamma", 1.0, 10.0,
-                                     default=3.3, low_open=False)
+    current_time_constant_s: float = quantity("s", "Gauss-Markov time constant T = 1/mu", 0.0,
+                                              1e7, default=600.0)
+    wind_speed_m_per_s: float = quantity("m/s", "1-hour mean wind speed at 10 m", 0.0, 80.0,
+                                         default=0.0, low_open=False)
+    wind_from_n_rad: float = quantity("rad", "direction the wind comes FROM (from north)",
+                                      default=0.0, edge=degrees("wind_direction_deg"))
+    wind_gust_spectrum: str = choice("gust spectrum: froya (NORSOK N-003) or none (steady)",
+                                     GUST_SPECTRA, default="froya")
+    significant_wave_height_m: float = quantity("m", "significant wave height H_s", 0.0, 25.0,
+                                                default=0.0, low_open=False)
+    peak_period_s: float = quantity("s", "spectral peak period T_p", 1.0, 40.0, default=10.0,
+                                    low_open=False)
+    wave_from_n_rad: float = quantity("rad", "direction the waves come FROM (from north)",
+                                      default=0.0, edge=degrees("wave_direction_deg"))
+    wave_jonswap_gamma: float = quantity("-", "JONSWAP peak enhancement factor gamma", 1.0,
+                                         10.0, default=3.3, low_open=False)
     changes: tuple[EnvironmentChange, ...] = ()
 
     def __post_init__(self) -> None:
-        _validate_numbers(self, "environment")
-        if self.wind_gust_spectrum not in GUST_SPECTRA:
-            raise ParameterError(f"environment.wind_gust_spectrum = {self.wind_gust_spectrum!r} "
-                                 f"is not allowed: give one of {', '.join(GUST_SPECTRA)}")
+        super(EnvironmentParams, self).__post_init__()
         if not isinstance(self.changes, tuple) or not all(
                 isinstance(c, EnvironmentChange) for c in self.changes):
             raise ParameterError("environment.changes must be a tuple of EnvironmentChange")
 
 
-_TABLE_KEYS: dict[str, tuple[str, bool]] = {
-    # edge key: (SI field, converted from degrees)
-    "current_speed_m_per_s": ("current_speed_m_per_s", False),
-    "current_direction_deg": ("current_to_n_rad", True),
-    "current_variation_m_per_s": ("current_variation_m_per_s", False),
-    "current_time_constant_s": ("current_time_constant_s", False),
-    "wind_speed_m_per_s": ("wind_speed_m_per_s", False),
-    "wind_direction_deg": ("wind_from_n_rad", True),
-    "significant_wave_height_m": ("significant_wave_height_m", False),
-    "peak_period_s": ("peak_period_s", False),
-    "wave_direction_deg": ("wave_from_n_rad", True),
-    "wave_jonswap_gamma": ("wave_jonswap_gamma", False),
-}
-_CHANGE_KEYS: dict[str, tuple[str, bool]] = {
-    "time_s": ("time_s", False),
-    "rotate_deg": ("rotate_rad", True),
-    "ramp_s": ("ramp_s", False),
-    "scale": ("scale", False),
-}
-_CHANGE_REQUIRED = ("time_s", "rotate_deg", "ramp_s")
-ALLOWED_KEYS = (*_TABLE_KEYS, "wind_gust_spectrum", "change")
+ALLOWED_KEYS = (*table_keys(EnvironmentParams), "change")
 """Keys of a scenario's ``[environment]`` table (edge units)."""
-
-
-def _edge_number(table: dict[str, Any], key: str, where: str) -> float:
-    value = table[key]
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ParameterError(f"{where}.{key} must be a number, got {value!r}")
-    if not math.isfinite(value):
-        raise ParameterError(f"{where}.{key} must be finite, got {value!r}")
-    return float(value)
-
-
-def _convert(table: dict[str, Any], keys: dict[str, tuple[str, bool]], where: str
-             ) -> dict[str, float]:
-    out: dict[str, float] = {}
-    for key, (name, is_deg) in keys.items():
-        if key in table:
-            v = _edge_number(table, key, where)
-            out[name] = deg(v) if is_deg else v
-    return out
-
-
-def _change_from_table(entry: Any, i: int) -> EnvironmentChange:
-    where = f"environment.change[{i}]"
-    if not isinstance(entry, dict):
-        raise ParameterError(f"{where} must be a table (use [[environment.change]])")
-    unknown = sorted(set(entry) - set(_CHANGE_KEYS))
-    if unknown:
-        raise ParameterError(f"unknown key {where}.{unknown[0]} (allowed: "
-                             f"{', '.join(_CHANGE_KEYS)})")
-    for key in _CHANGE_REQUIRED:
-        if key not in entry:
-            raise ParameterError(f"missing key {where}.{key} (required: "
-                                 f"{', '.join(_CHANGE_REQUIRED)}; optional: scale)")
-    return EnvironmentChange(**_convert(entry, _CHANGE_KEYS, where))
 
 
 def environment_from_table(table: dict[str, Any]) -> EnvironmentParams:
@@ -225,13 +138,7 @@ def environment_from_table(table: dict[str, Any]) -> EnvironmentParams:
     missing component is absent (zero); ``peak_period_s`` is required with waves and
     ``current_time_constant_s`` with a current variation.
     """
-    if not isinstance(table, dict):
-        raise ParameterError("[environment] must be a table of key = value pairs")
-    unknown = sorted(set(table) - set(ALLOWED_KEYS))
-    if unknown:
-        raise ParameterError(f"unknown key environment.{unknown[0]} (allowed: "
-                             f"{', '.join(ALLOWED_KEYS)})")
-    kwargs: dict[str, Any] = dict(_convert(table, _TABLE_KEYS, "environment"))
+    kwargs = read_table(EnvironmentParams, table, "environment", extra=("change",))
     if kwargs.get("significant_wave_height_m", 0.0) > 0.0 and "peak_period_s" not in table:
         raise ParameterError("environment.peak_period_s (s) is required when "
                              "significant_wave_height_m > 0")
@@ -239,17 +146,13 @@ def environment_from_table(table: dict[str, Any]) -> EnvironmentParams:
             "current_time_constant_s" not in table):
         raise ParameterError("environment.current_time_constant_s (s) is required when "
                              "current_variation_m_per_s > 0")
-    if "wind_gust_spectrum" in table:
-        g = table["wind_gust_spectrum"]
-        if not isinstance(g, str):
-            raise ParameterError(f"environment.wind_gust_spectrum must be one of "
-                                 f"{', '.join(GUST_SPECTRA)}, got {g!r}")
-        kwargs["wind_gust_spectrum"] = g
     raw = table.get("change", [])
     if not isinstance(raw, list):
         raise ParameterError("environment.change must be a list of tables "
                              "(use [[environment.change]])")
-    kwargs["changes"] = tuple(_change_from_table(e, i) for i, e in enumerate(raw))
+    kwargs["changes"] = tuple(
+        EnvironmentChange(**read_table(EnvironmentChange, e, f"environment.change[{i}]"))
+        for i, e in enumerate(raw))
     return EnvironmentParams(**kwargs)
 
 

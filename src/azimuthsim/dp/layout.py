@@ -19,63 +19,67 @@ import numpy as np
 
 from azimuthsim.errors import ParameterError, finite_number
 from azimuthsim.jit import jitable
+from azimuthsim.params.fields import (
+    Validated,
+    choice,
+    degrees,
+    flag,
+    quantity,
+    read_table,
+    text,
+)
 from azimuthsim.slewing.azimuth_optimizer import shortest_rotation
 
 Kind = Literal["azimuth", "tunnel"]
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)
-class ThrusterSpec:
-    name: str
-    kind: Kind
-    x_m: float
-    y_m: float
-    max_thrust_N: float
-    reverse_thrust_fraction: float = 0.0  # tunnel: reverse capacity; azimuth: must be 0
-    angle_rad: float = math.pi / 2  # tunnel: fixed thrust direction
+class ThrusterSpec(Validated):
+    name: str = text("thruster name, unique in the layout")
+    kind: Kind = choice(  # noqa: RUF009 (a field declaration, not a shared default)
+        "azimuth (turns, thrust >= 0) or tunnel (fixed direction, signed thrust)",
+        ("azimuth", "tunnel"))
+    x_m: float = quantity("m", "position in b: forward of the CO")
+    y_m: float = quantity("m", "position in b: to starboard of the centreline")
+    max_thrust_N: float = quantity("N", "largest thrust", 0.0)
+    reverse_thrust_fraction: float = quantity(
+        "-", "tunnel: reverse capacity as a fraction of max_thrust_N (azimuth: 0)", 0.0, 1.0,
+        low_open=False, default=0.0)
+    angle_rad: float = quantity("rad", "tunnel: fixed thrust direction from +x towards +y",
+                                default=math.pi / 2, edge=degrees("angle_deg"))
     forbidden_sectors_rad: tuple[tuple[float, float], ...] = field(default=())
     # per sector, the thruster whose inflow it protects ("" : always kept); a sector lapses
     # while that thruster is unavailable (active_sectors)
     sector_protects: tuple[str, ...] = field(default=())
-    hydraulic: bool = True  # azimuth: slewing through the hydraulic model (else ideal)
-    slewing_params: str = "fs3510-realistic"
-    thrust_time_constant_s: float = 5.0  # propeller speed first-order lag
-    propeller_diameter_m: float = 3.5  # momentum theory: shaft power, steering load
-    # P_ideal / P_shaft at bollard pull (the shaft power is the actuator-disc power over this)
-    figure_of_merit: float = 0.7
-    # steering axis to disc, along the thrust direction (> 0: disc ahead, pulling); the lever of
-    # the hydrodynamic steering torque (dp.steering_load); 0: no steering torque
-    steering_lever_m: float = 0.0
+    hydraulic: bool = flag("azimuth: slewing through the hydraulic model (else ideal)",
+                           default=True)
+    slewing_params: str = text("slewing parameter set (name or TOML path) of a hydraulic "
+                               "azimuth", default="fs3510-realistic")
+    thrust_time_constant_s: float = quantity("s", "propeller speed first-order lag", 0.0,
+                                             1e4, default=5.0)
+    propeller_diameter_m: float = quantity("m", "propeller diameter (momentum theory: shaft "
+                                           "power, steering load)", 0.0, 50.0, default=3.5)
+    figure_of_merit: float = quantity(
+        "-", "P_ideal / P_shaft at bollard pull (the shaft power is the actuator-disc power "
+        "over this)", 0.05, 1.0, low_open=False, default=0.7)
+    steering_lever_m: float = quantity(
+        "m", "steering axis to disc along the thrust direction (> 0: disc ahead, pulling): the "
+        "lever of the hydrodynamic steering torque (dp.steering_load); 0: none", default=0.0)
+
+    def where(self, name: str) -> str:
+        return f"thruster {self.name}: {name}"
 
     def __post_init__(self) -> None:
-        for name in ("x_m", "y_m", "max_thrust_N", "reverse_thrust_fraction", "angle_rad",
-                     "thrust_time_constant_s", "propeller_diameter_m", "figure_of_merit",
-                     "steering_lever_m"):
-            finite_number(getattr(self, name), f"thruster {self.name}: {name}", ParameterError)
-        if self.kind not in ("azimuth", "tunnel"):
-            raise ParameterError(f"thruster {self.name}: kind must be 'azimuth' or 'tunnel', "
-                                 f"got {self.kind!r}")
-        if not self.max_thrust_N > 0:
-            raise ParameterError(f"thruster {self.name}: max_thrust_N = {self.max_thrust_N!r} N "
-                                 "is out of range: allowed 0 < x")
-        if not 0.0 <= self.reverse_thrust_fraction <= 1.0:
-            raise ParameterError(f"thruster {self.name}: reverse_thrust_fraction must be in "
-                                 "[0, 1]")
+        if not isinstance(self.name, str):
+            raise ParameterError(f"thruster name must be a string, got {self.name!r}")
+        super(ThrusterSpec, self).__post_init__()
         if self.kind == "azimuth" and self.reverse_thrust_fraction != 0.0:
             raise ParameterError(f"thruster {self.name}: an azimuth thruster turns instead of "
                                  "reversing (reverse_thrust_fraction must be 0)")
-        if not self.propeller_diameter_m > 0:
-            raise ParameterError(f"thruster {self.name}: propeller_diameter_m must be > 0 m")
-        if not 0.05 <= self.figure_of_merit <= 1.0:
-            raise ParameterError(f"thruster {self.name}: figure_of_merit = "
-                                 f"{self.figure_of_merit!r} is out of range: allowed "
-                                 "0.05 <= x <= 1 (ideal over shaft power)")
         if not abs(self.steering_lever_m) <= self.propeller_diameter_m:
             raise ParameterError(f"thruster {self.name}: steering_lever_m = "
                                  f"{self.steering_lever_m!r} m is out of range: allowed "
                                  "|x| <= propeller_diameter_m")
-        if not self.thrust_time_constant_s > 0:
-            raise ParameterError(f"thruster {self.name}: thrust_time_constant_s must be > 0 s")
         if self.sector_protects and len(self.sector_protects) != len(self.forbidden_sectors_rad):
             raise ParameterError(f"thruster {self.name}: forbidden_sectors_protect needs one "
                                  "thruster name (or \"\") per forbidden sector")
@@ -186,53 +190,32 @@ def generalized_force(specs: tuple[ThrusterSpec, ...], thrust_N: np.ndarray,
     return tau
 
 
-_THRUSTER_KEYS = {
-    "name", "kind", "x_m", "y_m", "max_thrust_N", "reverse_thrust_fraction", "angle_deg",
-    "forbidden_sectors_deg", "forbidden_sectors_protect", "hydraulic", "slewing_params",
-    "thrust_time_constant_s", "propeller_diameter_m", "figure_of_merit", "steering_lever_m",
-}
-
-
-def thruster_from_table(t: dict[str, object], where: str) -> ThrusterSpec:
+def thruster_from_table(t: object, where: str) -> ThrusterSpec:
     """One ``[[thruster]]`` table (degrees at this edge) -> a validated ThrusterSpec."""
     if not isinstance(t, dict):
         raise ParameterError(f"{where}: a thruster must be a table")
-    unknown = sorted(set(t) - _THRUSTER_KEYS)
-    if unknown:
-        raise ParameterError(f"{where}: unknown thruster key '{unknown[0]}' (allowed: "
-                             f"{', '.join(sorted(_THRUSTER_KEYS))})")
-    for key in ("name", "kind", "x_m", "y_m", "max_thrust_N"):
-        if key not in t:
-            raise ParameterError(f"{where}: thruster is missing '{key}'")
-    kw: dict[str, object] = {k: v for k, v in t.items()
-                             if k not in ("angle_deg", "forbidden_sectors_deg",
-                                          "forbidden_sectors_protect")}
+    kw: dict[str, object] = read_table(
+        ThrusterSpec, t, "thruster", source=where,
+        extra=("forbidden_sectors_deg", "forbidden_sectors_protect"))
     if "forbidden_sectors_protect" in t:
         who = t["forbidden_sectors_protect"]
         if not isinstance(who, list) or not all(isinstance(w, str) for w in who):
-            raise ParameterError(f"{where}.forbidden_sectors_protect must be a list of thruster "
-                                 "names (\"\" for a sector kept always)")
+            raise ParameterError(f"{where}: thruster.forbidden_sectors_protect must be a list of "
+                                 "thruster names (\"\" for a sector kept always)")
         kw["sector_protects"] = tuple(who)
-    if "angle_deg" in t:
-        kw["angle_rad"] = math.radians(finite_number(t["angle_deg"], f"{where}.angle_deg",
-                                                     ParameterError))
     if "forbidden_sectors_deg" in t:
         sectors = t["forbidden_sectors_deg"]
         if not isinstance(sectors, list) or not all(
                 isinstance(s, list) and len(s) == 2 for s in sectors):
-            raise ParameterError(f"{where}.forbidden_sectors_deg must be a list of [start, end]")
+            raise ParameterError(f"{where}: thruster.forbidden_sectors_deg must be a list of "
+                                 "[start, end]")
         kw["forbidden_sectors_rad"] = tuple(
-            (math.radians(finite_number(a, where, ParameterError)),
-             math.radians(finite_number(b, where, ParameterError)))
+            (math.radians(finite_number(a, f"{where}: forbidden_sectors_deg", ParameterError,
+                                        "deg")),
+             math.radians(finite_number(b, f"{where}: forbidden_sectors_deg", ParameterError,
+                                        "deg")))
             for a, b in sectors)
-    if not isinstance(kw["name"], str) or not isinstance(kw["kind"], str):
-        raise ParameterError(f"{where}: 'name' and 'kind' must be strings")
-    if not isinstance(kw.get("hydraulic", True), bool):
-        raise ParameterError(f"{where}: 'hydraulic' must be true or false")
-    try:
-        return ThrusterSpec(**kw)  # type: ignore[arg-type]
-    except TypeError as exc:
-        raise ParameterError(f"{where}: {exc}") from None
+    return ThrusterSpec(**kw)  # type: ignore[arg-type]
 
 
 def load_layout(name_or_path: str) -> tuple[ThrusterSpec, ...]:

@@ -19,7 +19,6 @@ File layout (see src/azimuthsim/dp/scenarios/*.toml for complete examples)::
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -28,8 +27,18 @@ from azimuthsim.dp.dp_controller import DPControllerParams, controller_from_tabl
 from azimuthsim.dp.environment import EnvironmentParams, environment_from_table
 from azimuthsim.dp.layout import ThrusterSpec, check_inside_hull, layout_from_list, load_layout
 from azimuthsim.dp.vessel import VesselParams, load_vessel
-from azimuthsim.errors import ParameterError, finite_number
+from azimuthsim.errors import ParameterError
 from azimuthsim.io import load_named_toml
+from azimuthsim.params.fields import (
+    Validated,
+    choice,
+    degrees,
+    integer,
+    quantity,
+    read_table,
+    table_keys,
+    text,
+)
 from azimuthsim.timing import Clock, seconds_to_ns
 
 SCENARIO_NAMES = ("station-keeping", "setpoint-move", "heading-change", "weather-reversal",
@@ -37,19 +46,78 @@ SCENARIO_NAMES = ("station-keeping", "setpoint-move", "heading-change", "weather
 
 
 @dataclass(frozen=True, slots=True)
-class SetpointChange:
-    time_s: float
-    north_m: float
-    east_m: float
-    heading_rad: float
+class SetpointChange(Validated):
+    """The operator's setpoint from ``time_s`` on (``[setpoint]``, ``[[setpoint.change]]``)."""
+
+    SECTION = "setpoint"
+
+    time_s: float = quantity("s", "time the setpoint takes effect", 0.0, low_open=False)
+    north_m: float = quantity("m", "setpoint north of the origin")
+    east_m: float = quantity("m", "setpoint east of the origin")
+    heading_rad: float = quantity("rad", "heading setpoint (from north, clockwise)",
+                                  edge=degrees("heading_deg"))
+
+
+FAULT_KINDS = ("motors-lost", "thruster-lost")
 
 
 @dataclass(frozen=True, slots=True)
-class Fault:
-    time_s: float
-    thruster: str
-    kind: str  # "motors-lost" | "thruster-lost"
-    motors: int  # motors lost (motors-lost)
+class Fault(Validated):
+    """A failure at ``time_s`` (``[[fault]]``)."""
+
+    SECTION = "fault"
+
+    time_s: float = quantity("s", "time the fault occurs", 0.0, low_open=False)
+    thruster: str = text("the failing thruster (a name of the layout)")
+    kind: str = choice("what fails: some slewing motors, or the whole thruster", FAULT_KINDS)
+    motors: int = integer("-", "motors-lost: how many more motors fail", 0, 64, default=0)
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class _RunTable(Validated):
+    """The scenario file's top-level keys."""
+
+    name: str = text("scenario name (default: the file's stem)", default="")
+    description: str = text("one line on what the scenario shows", default="")
+    duration_s: float = quantity("s", "simulated time", 0.0)
+    seed: int = integer("-", "seed of the environment's random series", 0, 2**63 - 1,
+                        default=0)
+    metrics_start_s: float = quantity("s", "metrics leave out the start-up transient before "
+                                      "this", 0.0, low_open=False, default=0.0)
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class _TimingTable(Validated):
+    SECTION = "timing"
+
+    outer_period_s: float = quantity("s", "DP and allocation period (the paper's outer loop)",
+                                     0.0, default=1.0)
+    inner_period_s: float = quantity("s", "hydraulic period (the paper's inner loop)", 0.0,
+                                     default=0.01)
+    vessel_period_s: float = quantity("s", "vessel integration and recording period (the vessel "
+                                      "runs at 10 Hz or faster)", 0.0, 0.1, default=0.1)
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class _VesselTable(Validated):
+    SECTION = "vessel"
+
+    model: str = text("vessel: a shipped name (hysy286) or a TOML path", default="hysy286")
+    initial_north_m: float = quantity("m", "initial position north", default=0.0)
+    initial_east_m: float = quantity("m", "initial position east", default=0.0)
+    initial_heading_rad: float = quantity("rad", "initial heading", default=0.0,
+                                          edge=degrees("initial_heading_deg"))
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class _NoiseTable(Validated):
+    SECTION = "noise"
+
+    position_std_m: float = quantity("m", "standard deviation of the position measurement",
+                                     0.0, low_open=False, default=0.0)
+    heading_std_rad: float = quantity("rad", "standard deviation of the heading measurement",
+                                      0.0, low_open=False, default=0.0,
+                                      edge=degrees("heading_std_deg"))
 
 
 @dataclass(frozen=True, slots=True)
@@ -90,8 +158,9 @@ class DPScenario:
         return current
 
 
-TOP_KEYS = {"name", "description", "duration_s", "seed", "metrics_start_s", "timing", "vessel",
-            "thrusters", "setpoint", "environment", "controller", "noise", "fault"}
+SUB_TABLES = ("timing", "vessel", "thrusters", "setpoint", "environment", "controller", "noise",
+              "fault")
+TOP_KEYS = {*table_keys(_RunTable), *SUB_TABLES}
 
 
 def _table(data: dict[str, Any], key: str, allowed: set[str], where: str) -> dict[str, Any]:
@@ -100,44 +169,24 @@ def _table(data: dict[str, Any], key: str, allowed: set[str], where: str) -> dic
         raise ParameterError(f"{where}: [{key}] must be a table")
     unknown = sorted(set(t) - allowed)
     if unknown:
-        raise ParameterError(f"{where}: unknown key {key}.{unknown[0]} (allowed: "
+        raise ParameterError(f"{where}: unknown key {key}.{unknown[0]} (allowed in [{key}]: "
                              f"{', '.join(sorted(allowed))})")
     return t
 
 
-def _num(t: dict[str, Any], key: str, where: str, default: float | None = None, *,
-         positive: bool = False, non_negative: bool = False) -> float:
-    if key not in t:
-        if default is None:
-            raise ParameterError(f"{where}: missing {key}")
-        return default
-    v = finite_number(t[key], f"{where}: {key}", ParameterError)
-    if positive and not v > 0:
-        raise ParameterError(f"{where}: {key} = {v!r} is out of range: allowed 0 < x")
-    if non_negative and not v >= 0:
-        raise ParameterError(f"{where}: {key} = {v!r} is out of range: allowed 0 <= x")
-    return v
-
-
-def _timing(data: dict[str, Any], source: str) -> tuple[float, float, float, float]:
-    """(duration, outer, inner, vessel period) in s, checked against each other."""
-    timing = _table(data, "timing", {"outer_period_s", "inner_period_s", "vessel_period_s"},
-                    source)
-    duration = _num(data, "duration_s", source, positive=True)
-    outer = _num(timing, "outer_period_s", source, 1.0, positive=True)
-    inner = _num(timing, "inner_period_s", source, 0.01, positive=True)
-    vessel_period = _num(timing, "vessel_period_s", source, 0.1, positive=True)
-    clock = Clock.from_seconds(inner_period_s=inner, outer_period_s=outer)
+def _timing(data: dict[str, Any], source: str, duration: float) -> _TimingTable:
+    """The [timing] periods, checked against each other and the duration."""
+    timing = _TimingTable(**read_table(_TimingTable, data.get("timing", {}), "timing",
+                                       source=source))
+    clock = Clock.from_seconds(inner_period_s=timing.inner_period_s,
+                               outer_period_s=timing.outer_period_s)
     clock.ticks_for(duration)
-    v_ns = seconds_to_ns(vessel_period, name="vessel period")
+    v_ns = seconds_to_ns(timing.vessel_period_s, name="vessel period")
     if v_ns % clock.inner_period_ns != 0 or clock.outer_period_ns % v_ns != 0:
-        raise ParameterError(f"{source}: vessel period {vessel_period:g} s must be an integer "
-                             f"multiple of the inner period {inner:g} s and divide the outer "
-                             f"period {outer:g} s")
-    if vessel_period > 0.1 + 1e-12:
-        raise ParameterError(f"{source}: vessel period {vessel_period:g} s is out of range: "
-                             "the vessel runs at 10 Hz or faster (<= 0.1 s)")
-    return duration, outer, inner, vessel_period
+        raise ParameterError(f"{source}: vessel period {timing.vessel_period_s:g} s must be an "
+                             f"integer multiple of the inner period {timing.inner_period_s:g} s "
+                             f"and divide the outer period {timing.outer_period_s:g} s")
+    return timing
 
 
 def _thruster_specs(data: dict[str, Any], source: str) -> tuple[ThrusterSpec, ...]:
@@ -155,52 +204,43 @@ def _thruster_specs(data: dict[str, Any], source: str) -> tuple[ThrusterSpec, ..
 
 def _setpoints(data: dict[str, Any], source: str,
                initial: tuple[float, float, float]) -> tuple[SetpointChange, ...]:
-    sp_t = _table(data, "setpoint", {"north_m", "east_m", "heading_deg", "change"}, source)
-    first = SetpointChange(0.0, _num(sp_t, "north_m", source, initial[0]),
-                           _num(sp_t, "east_m", source, initial[1]),
-                           math.radians(_num(sp_t, "heading_deg", source,
-                                             math.degrees(initial[2]))))
-    changes = [first]
+    sp_t = data.get("setpoint", {})
+    first = dict(time_s=0.0, north_m=initial[0], east_m=initial[1], heading_rad=initial[2])
+    first.update(read_table(SetpointChange, sp_t, "setpoint", source=source, required=(),
+                            extra=("change",)))
+    if "time_s" in sp_t:
+        raise ParameterError(f"{source}: setpoint.time_s: the first setpoint holds from t = 0 "
+                             "(use [[setpoint.change]] for later ones)")
+    changes = [SetpointChange(**first)]
     raw_changes = sp_t.get("change", [])
     if not isinstance(raw_changes, list):
         raise ParameterError(f"{source}: setpoint.change must be a list of tables")
     for i, c in enumerate(raw_changes):
-        where = f"{source} setpoint.change #{i + 1}"
-        if not isinstance(c, dict):
-            raise ParameterError(f"{where}: must be a table")
-        bad = sorted(set(c) - {"time_s", "north_m", "east_m", "heading_deg"})
-        if bad:
-            raise ParameterError(f"{where}: unknown key '{bad[0]}'")
         prev = changes[-1]
-        changes.append(SetpointChange(
-            _num(c, "time_s", where, non_negative=True),
-            _num(c, "north_m", where, prev.north_m), _num(c, "east_m", where, prev.east_m),
-            math.radians(_num(c, "heading_deg", where, math.degrees(prev.heading_rad)))))
+        kw = dict(north_m=prev.north_m, east_m=prev.east_m, heading_rad=prev.heading_rad)
+        kw.update(read_table(SetpointChange, c, f"setpoint.change[{i}]", source=source,
+                             required=("time_s",)))
+        changes.append(SetpointChange(**kw))
         if changes[-1].time_s < prev.time_s:
-            raise ParameterError(f"{where}: setpoint changes must be in time order")
+            raise ParameterError(f"{source}: setpoint.change[{i}]: setpoint changes must be in "
+                                 "time order")
     return tuple(changes)
 
 
-def _fault(f: Any, where: str, names: dict[str, ThrusterSpec]) -> Fault:
-    if not isinstance(f, dict):
-        raise ParameterError(f"{where}: must be a table")
-    bad = sorted(set(f) - {"time_s", "thruster", "kind", "motors"})
-    if bad:
-        raise ParameterError(f"{where}: unknown key '{bad[0]}'")
-    name, kind = f.get("thruster"), f.get("kind")
-    if name not in names:
-        raise ParameterError(f"{where}: unknown thruster {name!r} (layout has "
-                             f"{', '.join(names)})")
-    if kind not in ("motors-lost", "thruster-lost"):
-        raise ParameterError(f"{where}: kind must be 'motors-lost' or 'thruster-lost'")
-    motors = f.get("motors", 0)
-    if kind == "motors-lost":
-        spec = names[name]
+def _fault(f: Any, where: str, source: str, names: dict[str, ThrusterSpec]) -> Fault:
+    fault = Fault(**read_table(Fault, f, where, source=source))
+    if fault.thruster not in names:
+        raise ParameterError(f"{source}: {where}.thruster: unknown thruster {fault.thruster!r} "
+                             f"(layout has {', '.join(names)})")
+    if fault.kind == "motors-lost":
+        spec = names[fault.thruster]
         if spec.kind != "azimuth" or not spec.hydraulic:
-            raise ParameterError(f"{where}: motors-lost needs a hydraulic azimuth thruster")
-        if isinstance(motors, bool) or not isinstance(motors, int) or motors < 1:
-            raise ParameterError(f"{where}: motors must be a positive integer")
-    return Fault(_num(f, "time_s", where, non_negative=True), str(name), str(kind), int(motors))
+            raise ParameterError(f"{source}: {where}: motors-lost needs a hydraulic azimuth "
+                                 "thruster")
+        if fault.motors < 1:
+            raise ParameterError(f"{source}: {where}.motors = {fault.motors} is out of range: "
+                                 "motors-lost loses at least 1 motor")
+    return fault
 
 
 def _faults(data: dict[str, Any], source: str,
@@ -209,55 +249,34 @@ def _faults(data: dict[str, Any], source: str,
     if not isinstance(raw_faults, list):
         raise ParameterError(f"{source}: fault must be a list of [[fault]] tables")
     names = {s.name: s for s in specs}
-    return tuple(_fault(f, f"{source} fault #{i + 1}", names) for i, f in enumerate(raw_faults))
+    return tuple(_fault(f, f"fault[{i}]", source, names) for i, f in enumerate(raw_faults))
 
 
 def scenario_from_dict(data: dict[str, Any], source: str) -> DPScenario:
-    unknown = sorted(set(data) - TOP_KEYS)
-    if unknown:
-        raise ParameterError(f"{source}: unknown key '{unknown[0]}' (allowed: "
-                             f"{', '.join(sorted(TOP_KEYS))})")
-    vessel_t = _table(data, "vessel", {"model", "initial_north_m", "initial_east_m",
-                                       "initial_heading_deg"}, source)
-    noise_t = _table(data, "noise", {"position_std_m", "heading_std_deg"}, source)
-    duration, outer, inner, vessel_period = _timing(data, source)
-    seed = data.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ParameterError(f"{source}: seed must be a non-negative integer, got {seed!r}")
-
-    model = vessel_t.get("model", "hysy286")
-    if not isinstance(model, str):
-        raise ParameterError(f"{source}: vessel.model must be a string")
-    vessel = load_vessel(model)
-    initial = (_num(vessel_t, "initial_north_m", source, 0.0),
-               _num(vessel_t, "initial_east_m", source, 0.0),
-               math.radians(_num(vessel_t, "initial_heading_deg", source, 0.0)))
+    if not isinstance(data, dict):
+        raise ParameterError(f"{source}: a scenario must be a TOML table")
+    run = _RunTable(**read_table(_RunTable, data, "scenario", source=source, extra=SUB_TABLES))
+    timing = _timing(data, source, run.duration_s)
+    place = _VesselTable(**read_table(_VesselTable, data.get("vessel", {}), "vessel",
+                                      source=source))
+    noise = _NoiseTable(**read_table(_NoiseTable, data.get("noise", {}), "noise",
+                                     source=source))
+    vessel = load_vessel(place.model)
+    initial = (place.initial_north_m, place.initial_east_m, place.initial_heading_rad)
     specs = _thruster_specs(data, source)
     check_inside_hull(specs, vessel.length_m, vessel.beam_m)
     changes = _setpoints(data, source, initial)
-
-    env_t = data.get("environment", {})
-    ctrl_t = data.get("controller", {})
-    if not isinstance(env_t, dict) or not isinstance(ctrl_t, dict):
-        raise ParameterError(f"{source}: [environment] and [controller] must be tables")
-    environment = environment_from_table(env_t)
-    controller = controller_from_table(ctrl_t)
+    environment = environment_from_table(data.get("environment", {}))
+    controller = controller_from_table(data.get("controller", {}))
     faults = _faults(data, source, specs)
-
-    desc = data.get("description", "")
-    name = data.get("name", Path(source).stem)
-    if not isinstance(desc, str) or not isinstance(name, str):
-        raise ParameterError(f"{source}: name and description must be strings")
     return DPScenario(
-        name=name, description=desc, duration_s=duration, seed=seed, outer_period_s=outer,
-        inner_period_s=inner, vessel_period_s=vessel_period, vessel=vessel, thrusters=specs,
-        initial_eta_n=initial, setpoints=tuple(changes), environment=environment,
-        controller=controller,
-        position_noise_std_m=_num(noise_t, "position_std_m", source, 0.0, non_negative=True),
-        heading_noise_std_rad=math.radians(_num(noise_t, "heading_std_deg", source, 0.0,
-                                                non_negative=True)),
-        faults=tuple(faults),
-        metrics_start_s=_num(data, "metrics_start_s", source, 0.0, non_negative=True),
+        name=run.name or Path(source).stem, description=run.description,
+        duration_s=run.duration_s, seed=run.seed, outer_period_s=timing.outer_period_s,
+        inner_period_s=timing.inner_period_s, vessel_period_s=timing.vessel_period_s,
+        vessel=vessel, thrusters=specs, initial_eta_n=initial, setpoints=changes,
+        environment=environment, controller=controller,
+        position_noise_std_m=noise.position_std_m, heading_noise_std_rad=noise.heading_std_rad,
+        faults=faults, metrics_start_s=run.metrics_start_s,
     )
 
 

@@ -1,10 +1,11 @@
 """Typed, frozen, validated parameter objects for the hydraulic slewing system.
 
-Every field is SI and carries its unit in its name and in ``metadata["unit"]``, a one-line
-``metadata["doc"]`` and an allowed range ``metadata["range"] = (low, high, low_open, high_open)``.
-``__post_init__`` checks each field against its range and its type; the TOML loader
-(:mod:`azimuthsim.params.loader`) rejects unknown sections and keys. There are no silent physical
-defaults: a parameter set names every physical value (see the reference sets in ``data/``).
+Every field is SI and carries its unit in its name; it is declared with the one validation
+machinery of :mod:`azimuthsim.params.fields` (unit, one-line doc, allowed range in its
+metadata), checked on construction (:class:`~azimuthsim.params.fields.Validated`) and read from
+TOML by :func:`~azimuthsim.params.fields.read_table`, which rejects unknown and missing keys.
+There are no silent physical defaults: a parameter set names every physical value (see the
+reference sets in ``data/``).
 
 Symbols follow the paper (Table 1 and eqs. 1-19).
 """
@@ -12,87 +13,29 @@ Symbols follow the paper (Table 1 and eqs. 1-19).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
 from azimuthsim.errors import ParameterError
+from azimuthsim.params.fields import (
+    INF,
+    Validated,
+    choice,
+    describe_range,
+    integer,
+    quantity,
+    read_table,
+)
 
-INF = math.inf
-
-
-def spec(
-    unit: str,
-    doc: str,
-    low: float,
-    high: float = INF,
-    *,
-    low_open: bool = True,
-    high_open: bool = False,
-) -> Any:
-    """Field metadata: unit, doc and allowed range (open or closed at each end)."""
-    return field(
-        metadata={"unit": unit, "doc": doc, "range": (low, high, low_open, high_open)}
-    )
+__all__ = ["INF", "Validated", "choice", "describe_range", "integer", "quantity", "spec"]
 
 
-def choice(doc: str, choices: tuple[str, ...]) -> Any:
-    """Field metadata of a text field that takes one of ``choices``."""
-    return field(metadata={"unit": "-", "doc": doc, "choices": choices})
-
-
-def describe_range(rng: tuple[float, float, bool, bool]) -> str:
-    low, high, low_open, high_open = rng
-    left = f"{low:g} {'<' if low_open else '<='} x"
-    if math.isinf(high):
-        return left
-    return f"{left} {'<' if high_open else '<='} {high:g}"
-
-
-def _in_range(value: float, rng: tuple[float, float, bool, bool]) -> bool:
-    low, high, low_open, high_open = rng
-    if low_open and not value > low:
-        return False
-    if not low_open and not value >= low:
-        return False
-    if math.isinf(high):
-        return True
-    return value < high if high_open else value <= high
-
-
-class Validated:
-    """Mixin: check every field's type and range after construction."""
-
-    SECTION = ""
-
-    def __post_init__(self) -> None:
-        for f in fields(self):  # type: ignore[arg-type]
-            value = getattr(self, f.name)
-            unit = f.metadata.get("unit", "")
-            where = f"{self.SECTION}.{f.name}" if self.SECTION else f.name
-            rng = f.metadata.get("range")
-            allowed = f"; allowed {describe_range(rng)}" if rng is not None else ""
-            if f.type in ("str", str):
-                choices = f.metadata["choices"]
-                if not isinstance(value, str) or value not in choices:
-                    raise ParameterError(f"{where} = {value!r} is not allowed: one of "
-                                         f"{', '.join(repr(c) for c in choices)}")
-                continue
-            if f.type in ("int", int):
-                if isinstance(value, bool) or not isinstance(value, int):
-                    raise ParameterError(
-                        f"{where} must be an integer ({unit}), got {value!r}{allowed}")
-            else:
-                if isinstance(value, bool) or not isinstance(value, int | float):
-                    raise ParameterError(
-                        f"{where} must be a number ({unit}), got {value!r}{allowed}")
-                if not math.isfinite(value):
-                    raise ParameterError(f"{where} must be finite ({unit}), got {value!r}{allowed}")
-                object.__setattr__(self, f.name, float(value))
-            if rng is not None and not _in_range(float(value), rng):
-                raise ParameterError(
-                    f"{where} = {value!r} {unit} is out of range: allowed {describe_range(rng)}"
-                )
+def spec(unit: str, doc: str, low: float, high: float = INF, *, low_open: bool = True,
+         high_open: bool = False) -> Any:
+    """A physical value of a parameter set: fields.quantity with no default (a set names every
+    physical value)."""
+    return quantity(unit, doc, low, high, low_open=low_open, high_open=high_open)
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)
@@ -104,8 +47,8 @@ class MotorParams(Validated):
     displacement_per_motor_m3_per_rad: float = spec(
         "m^3/rad", "displacement D_M of one hydraulic motor", 0.0, 1e-2
     )
-    motors_installed: int = spec("-", "number of motors on the slewing ring (FS-3510: 6)", 1, 64,
-                                 low_open=False)
+    motors_installed: int = integer("-", "number of motors on the slewing ring (FS-3510: 6)", 1,
+                                    64)
     shaft_inertia_kg_m2: float = spec(
         "kg*m^2", "J of eq. (6): motors plus load, referred to the motor shaft", 0.0, 1e7
     )
@@ -202,7 +145,7 @@ class NumericsParams(Validated):
 
     SECTION = "numerics"
 
-    substeps: int = spec("-", "integrator substeps per inner tick", 1, 10_000, low_open=False)
+    substeps: int = integer("-", "integrator substeps per inner tick", 1, 10_000)
     integrator: str = choice(
         "fixed-step method of the plant: 'rk4' (classical Runge-Kutta, explicit) or 'ros2' "
         "(2-stage L-stable Rosenbrock, linearly implicit in pressure and motor speed; "
@@ -261,22 +204,7 @@ SECTIONS: dict[str, type[Validated]] = {
 
 
 def _build_section(cls: type[Validated], name: str, table: Any, source: str) -> Validated:
-    if not isinstance(table, dict):
-        raise ParameterError(f"{source}: [{name}] must be a table of key = value pairs")
-    known = {f.name: f for f in fields(cls)}  # type: ignore[arg-type]
-    unknown = sorted(set(table) - set(known))
-    if unknown:
-        raise ParameterError(f"{source}: unknown parameter {name}.{unknown[0]} (allowed in "
-                             f"[{name}]: {', '.join(sorted(known))})")
-    missing = sorted(set(known) - set(table))
-    if missing:
-        f = known[missing[0]]
-        rng = f.metadata.get("range")
-        allowed = f", allowed {describe_range(rng)}" if rng is not None else ""
-        raise ParameterError(f"{source}: missing parameter {name}.{f.name} "
-                             f"({f.metadata.get('unit', '')}{allowed}): "
-                             f"{f.metadata.get('doc', '')}")
-    return cls(**table)
+    return cls(**read_table(cls, table, name, source=source))
 
 
 def sections_from_dict(data: Any, sections: dict[str, type[Validated]], source: str,

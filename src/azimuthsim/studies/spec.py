@@ -21,14 +21,16 @@ the key and what is allowed (the CLI turns it into one line and exit code 2).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import MISSING, dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 from azimuthsim.errors import InputError
 from azimuthsim.io import load_named_toml
+from azimuthsim.params.fields import FieldSpec, choice, flag, integer, quantity, text
+from azimuthsim.params.fields import check_value as check_field
 
 
 class SpecError(InputError):
@@ -40,78 +42,90 @@ class SpecError(InputError):
 
 @dataclass(frozen=True, slots=True)
 class Param:
-    """One parameter a model accepts: its type, default (None: the model's own) and check."""
+    """One parameter a model accepts: its name and its declaration (params.fields: unit, doc,
+    range or choices, default; no default: the model's own)."""
 
     name: str
-    kind: type  # float, int, bool or str
-    doc: str
-    default: Any = None
-    check: Callable[[Any], str | None] | None = None  # returns what is allowed, or None
-    choices: tuple[str, ...] = ()
+    declaration: Any  # a params.fields declaration (quantity, integer, flag, choice, text)
+
+    @property
+    def spec(self) -> FieldSpec:
+        return FieldSpec.of(self.declaration)
+
+    @property
+    def kind(self) -> type:
+        """float, int, bool or str."""
+        return {"number": float, "integer": int, "flag": bool}.get(self.spec.kind, str)
+
+    @property
+    def doc(self) -> str:
+        return self.spec.doc
+
+    @property
+    def default(self) -> Any:
+        d = self.declaration.default
+        return None if d is MISSING else d
 
 
-def _positive(v: Any) -> str | None:
-    return None if v > 0 else "0 < x"
+def _deg(doc: str, default: Any = MISSING) -> Any:
+    return quantity("deg", doc, -MAX_ANGLE_DEG, MAX_ANGLE_DEG, low_open=False, default=default)
 
 
-def _non_negative(v: Any) -> str | None:
-    return None if v >= 0 else "0 <= x"
-
-
-def _beaufort(v: Any) -> str | None:
-    return None if 0 <= v <= 11 else "0 <= x <= 11 (DNV-ST-0111 Table 2-1)"
-
-
-def _scale(v: Any) -> str | None:
-    return None if 0 <= v <= 10 else "0 <= x <= 10"
-
+MAX_ANGLE_DEG = 1e6
+"""Largest angle (deg) a study parameter may be given: many turns, far from where the angle
+arithmetic loses its degree resolution."""
 
 STEP_PARAMS: tuple[Param, ...] = (
-    Param("params", str, "slewing parameter set: fs3510-paper, fs3510-physical, "
-          "fs3510-realistic or FILE.toml",
-          "fs3510-paper"),
-    Param("turn_angle_deg", float, "commanded turn from the initial azimuth, deg", 90.0),
-    Param("initial_deg", float, "initial azimuth, deg", 0.0),
-    Param("optimize", bool, "shortest-direction optimizer (eq. 10)", True),
-    Param("duration_s", float, "simulated time, s", 120.0, _positive),
-    Param("outer_period_s", float, "outer (DP) loop period, s", 1.0, _positive),
-    Param("inner_period_s", float, "inner (hydraulic) loop period, s", 0.01, _positive),
-    Param("load_torque_Nm", float, "load torque at the motor shaft, N*m", 0.0),
-    Param("healthy_motors", int, "healthy motors (default: all installed)", None,
-          _non_negative),
-    Param("tolerance_deg", float, "a turn is complete within this of its target, deg", 1.0,
-          _positive),
+    Param("params", text("slewing parameter set: fs3510-paper, fs3510-physical, "
+                         "fs3510-realistic or FILE.toml", default="fs3510-paper")),
+    Param("turn_angle_deg", _deg("commanded turn from the initial azimuth", 90.0)),
+    Param("initial_deg", _deg("initial azimuth", 0.0)),
+    Param("optimize", flag("shortest-direction optimizer (eq. 10)", default=True)),
+    Param("duration_s", quantity("s", "simulated time", 0.0, default=120.0)),
+    Param("outer_period_s", quantity("s", "outer (DP) loop period", 0.0, default=1.0)),
+    Param("inner_period_s", quantity("s", "inner (hydraulic) loop period", 0.0, default=0.01)),
+    Param("load_torque_Nm", quantity("N*m", "load torque at the motor shaft", default=0.0)),
+    Param("healthy_motors", integer("-", "healthy motors (default: all installed)", 0,
+                                    default=None)),
+    Param("tolerance_deg", quantity("deg", "a turn is complete within this of its target", 0.0,
+                                    180.0, default=1.0)),
 )
 
 DP_PARAMS: tuple[Param, ...] = (
-    Param("scenario", str, "DP scenario: a shipped name or FILE.toml", "station-keeping"),
-    Param("thrusters", str, "thruster model", "hydraulic", choices=("ideal", "hydraulic")),
-    Param("allocator", str, "thrust allocation", "qp-slew", choices=("pinv", "qp", "qp-slew")),
-    Param("duration_s", float, "simulated time, s (default: the scenario's)", None, _positive),
-    Param("metrics_start_s", float, "metrics from this time on, s (default: the scenario's)",
-          None, _non_negative),
-    Param("seed", int, "random seed of the environment (default: the scenario's)", None,
-          _non_negative),
-    Param("environment_heading_deg", float,
-          "wind, waves and current all come from this direction, relative to the heading "
-          "setpoint, clockwise, deg (default: the scenario's own directions)"),
-    Param("beaufort", float, "wind, Hs, Tp and current from DNV-ST-0111 Table 2-1 "
-          "(interpolated; default: the scenario's magnitudes)", None, _beaufort),
-    Param("environment_scale", float, "factor on wind speed, current speed and Hs", 1.0,
-          _scale),
-    Param("thruster_lost", str, "thruster lost at fault_time_s (\"\": none)", ""),
-    Param("fault_time_s", float, "time the thruster is lost, s (default: metrics_start_s)",
-          None, _non_negative),
-    Param("slewing_params", str, "slewing parameter set of every hydraulic azimuth "
-          "(\"\": the layout's, fs3510-realistic for HYSY 286)", ""),
+    Param("scenario", text("DP scenario: a shipped name or FILE.toml",
+                           default="station-keeping")),
+    Param("thrusters", choice("thruster model", ("ideal", "hydraulic"), default="hydraulic")),
+    Param("allocator", choice("thrust allocation", ("pinv", "qp", "qp-slew"),
+                              default="qp-slew")),
+    Param("duration_s", quantity("s", "simulated time (default: the scenario's)", 0.0,
+                                 default=None)),
+    Param("metrics_start_s", quantity("s", "metrics from this time on (default: the "
+                                      "scenario's)", 0.0, low_open=False, default=None)),
+    Param("seed", integer("-", "random seed of the environment (default: the scenario's)", 0,
+                          default=None)),
+    Param("environment_heading_deg", _deg(
+        "wind, waves and current all come from this direction, relative to the heading "
+        "setpoint, clockwise (default: the scenario's own directions)", None)),
+    Param("beaufort", quantity("-", "wind, Hs, Tp and current from DNV-ST-0111 Table 2-1 "
+                               "(interpolated; default: the scenario's magnitudes)", 0.0, 11.0,
+                               low_open=False, default=None)),
+    Param("environment_scale", quantity("-", "factor on wind speed, current speed and Hs", 0.0,
+                                        10.0, low_open=False, default=1.0)),
+    Param("thruster_lost", text("thruster lost at fault_time_s (\"\": none)", default="")),
+    Param("fault_time_s", quantity("s", "time the thruster is lost (default: "
+                                   "metrics_start_s)", 0.0, low_open=False, default=None)),
+    Param("slewing_params", text("slewing parameter set of every hydraulic azimuth "
+                                 "(\"\": the layout's, fs3510-realistic for HYSY 286)",
+                                 default="")),
 )
 
 SYNTHETIC_PARAMS: tuple[Param, ...] = (
-    Param("x", float, "input; the metric value equals it", 0.0),
-    Param("sleep_s", float, "wall time the case takes, s", 0.0, _non_negative),
-    Param("fail", bool, "raise an error instead of returning", False),
-    Param("marker_dir", str, "if set, a file named after the case and the worker's pid is "
-          "created here when the case starts (a test aid)", ""),
+    Param("x", quantity("-", "input; the metric value equals it", default=0.0)),
+    Param("sleep_s", quantity("s", "wall time the case takes", 0.0, low_open=False,
+                              default=0.0)),
+    Param("fail", flag("raise an error instead of returning", default=False)),
+    Param("marker_dir", text("if set, a file named after the case and the worker's pid is "
+                             "created here when the case starts (a test aid)", default="")),
 )
 
 MODEL_PARAMS: dict[str, tuple[Param, ...]] = {
@@ -216,29 +230,9 @@ def _type_name(kind: type) -> str:
 
 
 def check_value(p: Param, value: Any, where: str) -> Any:
-    """``value`` converted to the parameter's type, or SpecError naming ``where``."""
-    ok: bool
-    if p.kind is float:
-        ok = isinstance(value, int | float) and not isinstance(value, bool)
-        if ok and not math.isfinite(value):
-            raise SpecError(f"{where} must be finite, got {value!r}")
-        value = float(value) if ok else value
-    elif p.kind is int:
-        ok = isinstance(value, int) and not isinstance(value, bool)
-    elif p.kind is bool:
-        ok = isinstance(value, bool)
-    else:
-        ok = isinstance(value, str)
-    if not ok:
-        raise SpecError(f"{where} must be {_type_name(p.kind)}, got {value!r}")
-    if p.choices and value not in p.choices:
-        raise SpecError(f"{where} = {value!r} is not allowed: give one of "
-                        f"{', '.join(p.choices)}")
-    if p.check is not None:
-        allowed = p.check(value)
-        if allowed is not None:
-            raise SpecError(f"{where} = {value!r} is out of range: allowed {allowed}")
-    return value
+    """``value`` checked against the parameter's declaration (params.fields.check_value, the
+    one check; numbers come back as float), or SpecError naming ``where``."""
+    return check_field(value, p.spec, where, SpecError)
 
 
 def _table(data: Mapping[str, Any], key: str, where: str) -> dict[str, Any]:
@@ -257,15 +251,11 @@ def _unknown(t: Mapping[str, Any], allowed: tuple[str, ...] | list[str], where: 
 
 
 def _number(t: Mapping[str, Any], key: str, where: str, *, integer: bool = False) -> Any:
+    """A number (or integer) of a spec's own tables, checked by params.fields.check_value."""
     if key not in t:
         raise SpecError(f"{where}: missing key {key}")
-    v = t[key]
-    if isinstance(v, bool) or not isinstance(v, int if integer else int | float):
-        raise SpecError(f"{where}: {key} must be {'an integer' if integer else 'a number'}, "
-                        f"got {v!r}")
-    if not integer and not math.isfinite(v):
-        raise SpecError(f"{where}: {key} must be finite, got {v!r}")
-    return int(v) if integer else float(v)
+    spec = FieldSpec("integer" if integer else "number", "-", key)
+    return check_field(t[key], spec, f"{where}: {key}", SpecError)
 
 
 def _random(t: dict[str, Any], params: dict[str, Param], source: str) -> RandomDraws:
