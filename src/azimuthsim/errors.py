@@ -17,6 +17,10 @@ class InputError(AzimuthsimError, ValueError):
     """A command-line or scenario input is invalid (NaN angle, unknown option value, ...)."""
 
 
+class OutputError(AzimuthsimError):
+    """An output cannot be written (unwritable or missing folder, name too long, full disk)."""
+
+
 class DivergenceError(AzimuthsimError, RuntimeError):
     """The simulation left its physically possible region; carries a diagnosis."""
 

@@ -1,11 +1,21 @@
-"""Atomic result writing: a file either appears whole or not at all."""
+"""Atomic result writing: a file either appears whole or not at all, a run folder too.
+
+Temporaries sit beside their target under short names, ``.azs-<hash of the target's name>.
+<random>.tmp`` for files and ``.azs-<hash>.<random>.partial`` / ``.old`` for folders: short
+whatever the target's name (a 250-byte file name plus a prefix would pass the file system's
+255-byte limit), and recognisable, so that the next write to the same target removes what a
+killed run left behind. A file-system error (unwritable folder, missing parent, special file
+system) is an :class:`~azimuthsim.errors.OutputError`: one line, exit 2.
+"""
 
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
 import os
+import shutil
 import tempfile
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -14,7 +24,71 @@ from typing import IO, Any
 
 import numpy as np
 
-from azimuthsim.errors import InputError
+from azimuthsim.errors import OutputError
+
+TEMP_PREFIX = ".azs-"
+
+
+def _temp_stem(path: Path) -> str:
+    """``.azs-<12 hex digits of the name's sha256>``: the prefix of ``path``'s temporaries."""
+    return TEMP_PREFIX + hashlib.sha256(path.name.encode("utf-8", "surrogateescape")).hexdigest()[
+        :12]
+
+
+def remove_stale_temporaries(path: Path) -> None:
+    """Remove what killed runs left beside ``path`` (its temporaries' names, see the module
+    docstring); a temporary that cannot be removed is left alone."""
+    parent = path.parent if str(path.parent) else Path(".")
+    stem = _temp_stem(path) + "."
+    try:
+        entries = list(parent.iterdir())
+    except OSError:
+        return
+    for e in entries:
+        if e.name.startswith(stem):
+            try:
+                if e.is_dir() and not e.is_symlink():
+                    shutil.rmtree(e)
+                else:
+                    e.unlink()
+            except OSError:
+                pass
+
+
+def check_writable_dir(folder: Path, what: str = "output directory") -> None:
+    """Refuse (OutputError) a folder that does not exist or where no file can be created: a
+    probe file is created and removed, which also catches read-only and special file systems."""
+    folder = folder if str(folder) else Path(".")
+    if not folder.is_dir():
+        raise OutputError(f"{what} {folder} does not exist")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=TEMP_PREFIX + "probe.", dir=folder)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise OutputError(f"cannot write to {what} {folder}: {exc.strerror or exc}") from None
+
+
+def check_output_file(path: Path) -> None:
+    """Refuse an output file that could not be written (a folder, a missing or unwritable
+    parent, a name too long for the file system) before any work is done."""
+    path = Path(path)
+    if path.exists() and path.is_dir():
+        raise OutputError(f"output path {path} is a directory")
+    parent = path.parent if str(path.parent) else Path(".")
+    check_writable_dir(parent)
+    _check_name_length(path)
+
+
+def _check_name_length(path: Path) -> None:
+    parent = path.parent if str(path.parent) else Path(".")
+    try:
+        limit = os.pathconf(parent, "PC_NAME_MAX")
+    except (OSError, ValueError):
+        limit = 255
+    if len(path.name.encode("utf-8", "surrogateescape")) > limit:
+        raise OutputError(f"output name {path.name[:40]}... is too long: {len(path.name)} "
+                          f"bytes, the file system allows {limit}")
 
 
 @contextmanager
@@ -22,11 +96,16 @@ def atomic_open(path: Path, mode: str = "w") -> Iterator[IO[Any]]:
     """Open a temporary file beside ``path``; on success it replaces ``path`` atomically."""
     path = Path(path)
     if path.exists() and path.is_dir():
-        raise InputError(f"output path {path} is a directory")
+        raise OutputError(f"output path {path} is a directory")
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
-        raise InputError(f"output directory {parent} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent)
+        raise OutputError(f"output directory {parent} does not exist")
+    _check_name_length(path)
+    remove_stale_temporaries(path)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=_temp_stem(path) + ".", suffix=".tmp", dir=parent)
+    except OSError as exc:
+        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
     try:
         # mkstemp creates the file 0600; give it the mode any new file gets (0666 & ~umask)
         umask = os.umask(0)
@@ -39,9 +118,86 @@ def atomic_open(path: Path, mode: str = "w") -> Iterator[IO[Any]]:
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(exc, OSError):
+            raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
+        raise
+
+
+@contextmanager
+def staged_folder(out: Path) -> Iterator[Path]:
+    """Build a run folder all or nothing: the caller writes into a temporary sibling, which on
+    success takes the place of ``out`` (an earlier folder there is moved aside first, then
+    removed). A reader sees the old folder whole or the new one whole, never a mix of two runs;
+    on an error or an interrupt the temporary is removed and ``out`` is left as it was.
+    Temporaries of killed runs into the same ``out`` are removed first."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"--out {out} exists and is not a directory")
+    parent = out.parent if str(out.parent) else Path(".")
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"cannot create output directory {parent}: "
+                          f"{exc.strerror or exc}") from None
+    check_writable_dir(parent)
+    _check_name_length(out)
+    remove_stale_temporaries(out)
+    stem = _temp_stem(out)
+    try:
+        stage = Path(tempfile.mkdtemp(prefix=stem + ".", suffix=".partial", dir=parent))
+    except OSError as exc:
+        raise OutputError(f"cannot write to {parent}: {exc.strerror or exc}") from None
+    try:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(stage, 0o777 & ~umask)
+        yield stage
+        old = None
+        if out.exists():
+            old = Path(tempfile.mkdtemp(prefix=stem + ".", suffix=".old", dir=parent))
+            os.rmdir(old)
+            os.replace(out, old)
+        os.replace(stage, out)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except BaseException as exc:
+        shutil.rmtree(stage, ignore_errors=True)
+        if isinstance(exc, OSError):
+            raise OutputError(f"cannot write {out}: {exc.strerror or exc}") from None
+        raise
+
+
+@contextmanager
+def atomic_files(*paths: Path) -> Iterator[tuple[Path, ...]]:
+    """Write several files all or nothing: the caller writes to the temporary paths yielded
+    (beside each target); on success each replaces its target, on failure all are removed."""
+    targets = [Path(p) for p in paths]
+    temps: list[Path] = []
+    try:
+        for t in targets:
+            parent = t.parent if str(t.parent) else Path(".")
+            check_writable_dir(parent)
+            _check_name_length(t)
+            remove_stale_temporaries(t)
+            fd, name = tempfile.mkstemp(prefix=_temp_stem(t) + ".", suffix=".tmp", dir=parent)
+            temps.append(Path(name))
+            umask = os.umask(0)
+            os.umask(umask)
+            os.fchmod(fd, 0o666 & ~umask)
+            os.close(fd)
+        yield tuple(temps)
+        for staged, t in zip(temps, targets, strict=True):
+            os.replace(staged, t)
+    except BaseException as exc:
+        for staged in temps:
+            if staged.exists():
+                staged.unlink()
+        if isinstance(exc, OSError):
+            raise OutputError(f"cannot write {', '.join(map(str, targets))}: "
+                              f"{exc.strerror or exc}") from None
         raise
 
 
