@@ -102,14 +102,14 @@ def test_determinism_same_seed_identical_parquet(tmp_path: Path) -> None:
     outs = []
     for i in range(2):
         out = tmp_path / f"run{i}"
-        code, _, err = invoke("dp", "--scenario", "station-keeping", "--duration-s", "60",
+        code, _, err = invoke("dp", "--scenario", "station-keeping", "--duration-s", "250",
                               "--seed", "7", "--out", str(out))
         assert code == 0, err
         outs.append(out)
     a, b = ((o / "timeseries.parquet").read_bytes() for o in outs)
     assert a == b
     other = tmp_path / "other"
-    assert invoke("dp", "--scenario", "station-keeping", "--duration-s", "60", "--seed", "8",
+    assert invoke("dp", "--scenario", "station-keeping", "--duration-s", "250", "--seed", "8",
                   "--out", str(other))[0] == 0
     assert (other / "timeseries.parquet").read_bytes() != a
 
@@ -119,7 +119,7 @@ def test_dp_cli_writes_everything(tmp_path: Path) -> None:
 
     out = tmp_path / "dp"
     code, _, err = invoke("dp", "--scenario", "weather-reversal", "--thrusters", "ideal",
-                               "--allocator", "pinv", "--duration-s", "120", "--out", str(out))
+                               "--allocator", "pinv", "--duration-s", "250", "--out", str(out))
     assert code == 0, err
     for name in ("timeseries.parquet", "metrics.json", "track.png", "errors.png",
                  "azimuths.png", "thrusts.png"):
@@ -129,7 +129,7 @@ def test_dp_cli_writes_everything(tmp_path: Path) -> None:
     assert {"time_s", "north_m", "east_m", "heading_deg", "position_error_m",
             "AZ1-port_azimuth_cmd_deg", "AZ1-port_azimuth_deg", "AZ1-port_thrust_kN",
             "AZ1-port_pressure_MPa"} <= cols
-    assert table.num_rows == 1201  # 10 Hz for 120 s, t = 0 included
+    assert table.num_rows == 2501  # 10 Hz for 250 s (metrics from 200 s), t = 0 included
     metrics = json.loads((out / "metrics.json").read_text())["metrics"]
     for key in ("rms_position_error_m", "max_position_error_m", "max_heading_error_deg",
                 "time_outside_footprint_s", "shaft_energy_MJ", "total_azimuth_travel_deg",
@@ -141,9 +141,10 @@ def test_dp_cli_writes_everything(tmp_path: Path) -> None:
 def test_dp_compare_table(tmp_path: Path) -> None:
     out = tmp_path / "cmp"
     code, _, err = invoke("dp-compare", "--scenario", "station-keeping", "--duration-s",
-                               "60", "--out", str(out))
+                               "250", "--out", str(out))
     assert code == 0, err
-    lines = (out / "comparison.csv").read_text().strip().splitlines()
+    lines = [ln for ln in (out / "comparison.csv").read_text().strip().splitlines()
+             if not ln.startswith("# ")]  # the header lines: what made the table
     assert lines[0].startswith("configuration,")
     assert [ln.split(",")[0] for ln in lines[1:]] == [
         "ideal/pinv", "hydraulic/pinv", "hydraulic/qp", "hydraulic/qp-slew"]

@@ -104,8 +104,13 @@ def test_cli_engine_option(tmp_path: object) -> None:
     from azimuthsim.cli import app
 
     out = Path(str(tmp_path))
+    # station-keeping with its metrics from t = 0 (its own start, 200 s, lies beyond 5 s)
+    sc = out / "quick.toml"
+    text = (Path(__file__).resolve().parents[1] / "src/azimuthsim/dp/scenarios"
+            / "station-keeping.toml").read_text()
+    sc.write_text(text.replace("metrics_start_s = 200.0", "metrics_start_s = 0.0"))
     runner = CliRunner()
-    ok = runner.invoke(app, ["dp", "--scenario", "station-keeping", "--duration-s", "5",
+    ok = runner.invoke(app, ["dp", "--scenario", str(sc), "--duration-s", "5",
                              "--engine", "python", "--out", str(out / "py")])
     assert ok.exit_code == 0, ok.output
     assert (out / "py" / "metrics.json").exists()

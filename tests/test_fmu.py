@@ -39,11 +39,22 @@ FMI2_FATAL = 4
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "fmu.md"
 
 
-@pytest.fixture(scope="module")
+_BUILT: dict[str, Path] = {}
+
+
+def built_fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """The two FMUs of the paper set, built once per test session (tests/test_fmu_strict.py
+    drives the same files)."""
+    if not _BUILT:
+        out = tmp_path_factory.mktemp("fmus")
+        _BUILT["thruster"] = build_thruster_fmu("fs3510-paper", out)
+        _BUILT["controller"] = build_controller_fmu("fs3510-paper", out)
+    return dict(_BUILT)
+
+
+@pytest.fixture(scope="session")
 def fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    out = tmp_path_factory.mktemp("fmus")
-    return {"thruster": build_thruster_fmu("fs3510-paper", out),
-            "controller": build_controller_fmu("fs3510-paper", out)}
+    return built_fmus(tmp_path_factory)
 
 
 def model_description(fmu: Path) -> ET.Element:
@@ -313,7 +324,8 @@ def test_fmpy_runner_reports_a_refused_run_instead_of_returning_it_cut_short(
 # --------------------------------------------------------------------------- pythonfmu's statuses
 
 PROBE_SLAVE = textwrap.dedent("""
-    from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer
+    from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+    from pythonfmu.enums import Fmi2Status
 
 
     class Probe(Fmi2Slave):
@@ -322,10 +334,21 @@ PROBE_SLAVE = textwrap.dedent("""
             self.mode = 0
             self.register_variable(Integer("mode", causality=Fmi2Causality.parameter,
                                            variability=Fmi2Variability.fixed))
+            self.register_variable(Real("x", causality=Fmi2Causality.input,
+                                        variability=Fmi2Variability.continuous,
+                                        getter=lambda: 0.0, setter=self.set_x))
+
+        def set_x(self, value):
+            if self.mode == 4:
+                raise RuntimeError("raised in a setter")
+            if self.mode == 5:
+                return Fmi2Status.error  # ignored: pythonfmu returns fmi2OK
 
         def exit_initialization_mode(self):
             if self.mode == 3:
                 raise RuntimeError("raised in exit_initialization_mode")
+            if self.mode == 5:
+                return Fmi2Status.error  # ignored as well
 
         def do_step(self, current_time, step_size):
             if self.mode == 1:
@@ -345,12 +368,13 @@ PROBE_HOST = textwrap.dedent("""
     fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(sys.argv[1]), modelIdentifier="Probe",
                     instanceName="probe")
     fmu.instantiate(loggingOn=True)
-    mode = next(v for v in md.modelVariables if v.name == "mode")
-    fmu.setInteger([mode.valueReference], [int(sys.argv[2])])
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu.setInteger([vr["mode"]], [int(sys.argv[2])])
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
     try:
         fmu.exitInitializationMode()
+        fmu.setReal([vr["x"]], [1.0])
         fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.1)
         print("status 0", flush=True)
     except FMICallException as exc:
@@ -360,22 +384,24 @@ PROBE_HOST = textwrap.dedent("""
 
 
 def test_pythonfmu_offers_a_python_slave_discard_or_fatal_but_no_error(tmp_path: Path) -> None:
-    """Why the FMUs refuse with fmi2Discard (docs/fmu.md, "Errors"): in pythonfmu 0.7 a
-    ``do_step`` returning False is fmi2Discard and a Python exception, in ``do_step`` or in
-    ``exit_initialization_mode``, is fmi2Fatal (and releases the slave while the host still
-    holds it); nothing a Python slave does yields fmi2Error. Should a pythonfmu release change
-    this, the test says so. Each case runs in its own process (after fmi2Fatal the instance must
-    not be touched again)."""
+    """Why the FMUs refuse the way they do (docs/fmu.md, "Errors"): in pythonfmu 0.7 a
+    ``do_step`` returning False is fmi2Discard and a Python exception, in ``do_step``, in
+    ``exit_initialization_mode`` or in a variable's setter (``fmi2SetReal``), is fmi2Fatal (and
+    releases the slave while the host still holds it); what any other method returns is
+    ignored (fmi2OK); nothing a Python slave does yields fmi2Error. Should a pythonfmu release
+    change this, the test says so. Each case runs in its own process (after fmi2Fatal the
+    instance must not be touched again)."""
     (tmp_path / "probe.py").write_text(PROBE_SLAVE)
     (tmp_path / "host.py").write_text(PROBE_HOST)
     subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", str(tmp_path / "probe.py"),
                     "-d", str(tmp_path)], check=True, capture_output=True, timeout=60)
     statuses = {}
-    for mode in (0, 1, 2, 3):
+    for mode in range(6):
         res = subprocess.run([sys.executable, str(tmp_path / "host.py"),
                               str(tmp_path / "Probe.fmu"), str(mode)],
                              capture_output=True, text=True, timeout=60, cwd=tmp_path)
         assert res.returncode == 0, res.stdout + res.stderr
         statuses[mode] = int(res.stdout.split("status ")[-1])
-    assert statuses == {0: 0, 1: FMI2_DISCARD, 2: FMI2_FATAL, 3: FMI2_FATAL}
+    assert statuses == {0: 0, 1: FMI2_DISCARD, 2: FMI2_FATAL, 3: FMI2_FATAL, 4: FMI2_FATAL,
+                        5: 0}
     assert FMI2_ERROR not in statuses.values()

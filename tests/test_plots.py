@@ -10,6 +10,7 @@ import pytest
 
 from azimuthsim.analysis.comparison import run_paper_scenarios
 from azimuthsim.cosim.scheduler import SlewingRun
+from azimuthsim.errors import OutputError
 from azimuthsim.params.loader import load_params
 from azimuthsim.plots import (
     FIGURE_NAMES,
@@ -91,7 +92,7 @@ def test_failed_write_leaves_no_temporary_file(
 
     (tmp_path / "run.png").write_bytes(b"previous")
     monkeypatch.setattr(os, "replace", fail)
-    with pytest.raises(OSError, match="disk full"):
+    with pytest.raises(OutputError, match="disk full"):  # one line, exit 2 at the CLI
         write_run_figure(runs["opt_90deg_async"], tmp_path / "run.png", "90 deg")
     assert os.listdir(tmp_path) == ["run.png"]
     assert (tmp_path / "run.png").read_bytes() == b"previous"  # the old file is untouched

@@ -18,16 +18,19 @@ from azimuthsim import __version__
 from azimuthsim.cli_common import (
     HealthyOpt,
     LoadTorqueOpt,
+    OneLineErrors,
     ParamsOpt,
     check_out_file,
     fail,
     finite,
-    make_out_dir,
     progress_bar,
+    raise_if_interrupted,
     user_errors,
 )
+from azimuthsim.units import MAX_ANGLE_DEG
 
 app = typer.Typer(
+    cls=OneLineErrors,
     name="azimuthsim",
     help="Hydraulic slewing of azimuth thrusters (Wärtsilä FS-3510) for DP simulation.",
     no_args_is_help=True,
@@ -92,15 +95,26 @@ def step(
                     ("--duration-s", duration_s), ("--outer-period-s", outer_period_s),
                     ("--inner-period-s", inner_period_s), ("--load-torque-Nm", load_torque_Nm)):
         finite(name, v)
+    for name, v in (("--target-deg", target_deg), ("--initial-deg", initial_deg)):
+        if abs(v) > MAX_ANGLE_DEG:
+            fail(f"{name} = {v!r} deg is out of range: allowed |x| <= {MAX_ANGLE_DEG:g}")
     check_out_file(out, ".csv")
     if plot is not None:
         check_out_file(plot, ".png")
+        if plot.resolve() == out.resolve():
+            fail("--plot and --out name the same file")
 
     from azimuthsim import io, units
     from azimuthsim.analysis.metrics import summary
-    from azimuthsim.cosim.recorder import run_table
-    from azimuthsim.cosim.scheduler import StepScenario, simulate_step
+    from azimuthsim.cosim.recorder import CSV_BYTES_PER_ROW, run_table
+    from azimuthsim.cosim.scheduler import (
+        StepScenario,
+        check_step_size,
+        healthy_count,
+        simulate_step,
+    )
     from azimuthsim.params import load_params
+    from azimuthsim.slewing.slewing_system import holding_torque_Nm
 
     p = load_params(params)
     scenario = StepScenario(
@@ -114,18 +128,31 @@ def step(
         healthy_motors=healthy_motors,
         command_delay_periods=command_delay_periods,
     )
+    check_step_size(scenario, extra_bytes_per_tick=CSV_BYTES_PER_ROW)
+    hold = holding_torque_Nm(p, healthy_count(p, healthy_motors))
+    back_driven = abs(load_torque_Nm) > hold
+    if back_driven:
+        typer.echo(f"azimuthsim: warning: the load torque {load_torque_Nm:g} N*m exceeds the "
+                   f"{hold:g} N*m the healthy motors can hold (p_max D_M): the thruster is "
+                   "back-driven", err=True)
     run = simulate_step(p, scenario, engine=engine)
-    io.write_csv(out, run_table(run))
-    if plot is not None:
-        from azimuthsim.plots.paper_figures import write_run_figure
+    raise_if_interrupted()
+    # the CSV and the PNG appear together or not at all
+    with io.atomic_files(*([out] if plot is None else [out, plot])) as staged:
+        io.write_csv(staged[0], run_table(run))
+        if plot is not None:
+            from azimuthsim.plots.paper_figures import write_run_figure
 
-        write_run_figure(run, plot, f"{p.name}: {initial_deg:g} deg -> {target_deg:g} deg")
+            write_run_figure(run, staged[1],
+                             f"{p.name}: {initial_deg:g} deg -> {target_deg:g} deg")
+        raise_if_interrupted()
     s = summary(run)
     typer.echo(
         f"wrote {out} ({run.time_s.size} rows): final azimuth "
         f"{float(units.rad_to_deg(s['final_azimuth_rad'])):.3f} deg, peak slew "
         f"{float(units.rad_per_s_to_rpm(s['peak_slew_rate_rad_per_s'])):.3f} rpm, peak motor "
         f"{float(units.rad_per_s_to_rpm(s['peak_motor_speed_rad_per_s'])):.0f} rpm"
+        + ("; back-driven by the load" if back_driven else "")
     )
 
 
@@ -137,15 +164,19 @@ def paper(
     params: ParamsOpt = "fs3510-paper",
 ) -> None:
     """Run every scenario of the paper's Fig. 5 and Fig. 6 and compare with its numbers."""
-    make_out_dir(out)
+    from azimuthsim import __version__, io
     from azimuthsim.params import load_params
     from azimuthsim.reports.paper import paper_report
 
     p = load_params(params)
-    with progress_bar(11, "paper scenarios") as prog:
+    with io.staged_folder(out, {"command": "paper", "params": p.name,
+                                "version": __version__}) as stage, \
+            progress_bar(11, "paper scenarios") as prog:
         task = prog.add_task("", total=11)
-        result = paper_report(p, out, progress=lambda key: prog.update(task, advance=1,
-                                                                        description=key))
+        result = paper_report(p, stage, progress=lambda key: prog.update(task, advance=1,
+                                                                          description=key),
+                              shown_as=out)
+        raise_if_interrupted()
     typer.echo(result.summary_text)
 
 
@@ -168,8 +199,8 @@ def constraints(
     finite("--load-torque-Nm", load_torque_Nm)
     finite("--outer-period-s", outer_period_s)
     finite("--tolerance-deg", tolerance_deg)
-    if tolerance_deg <= 0:
-        fail(f"--tolerance-deg must be positive, got {tolerance_deg!r}")
+    if not 0 < tolerance_deg <= 180:
+        fail(f"--tolerance-deg = {tolerance_deg!r} deg is out of range: allowed 0 < x <= 180")
     check_out_file(out, ".csv")
     from azimuthsim.analysis.constraints import DEFAULT_TURNS_DEG, slew_constraints
     from azimuthsim.params import load_params
@@ -201,11 +232,22 @@ def linear(
     finite("--step-deg", step_deg)
     if step_deg == 0:
         fail("--step-deg must not be zero")
-    make_out_dir(out)
+    if abs(step_deg) > MAX_ANGLE_DEG:
+        fail(f"--step-deg = {step_deg!r} deg is out of range: allowed |x| <= {MAX_ANGLE_DEG:g}")
+    import dataclasses
+
+    from azimuthsim import __version__, io
     from azimuthsim.params import load_params
     from azimuthsim.reports.linear import linear_report
 
-    report = linear_report(load_params(params), out, step_deg=step_deg)
+    p = load_params(params)
+    with io.staged_folder(out, {"command": "linear", "params": p.name, "step_deg": step_deg,
+                                "version": __version__}) as stage:
+        report = linear_report(p, stage, step_deg=step_deg)
+        raise_if_interrupted()
+    report = dataclasses.replace(report, bode_png=out / report.bode_png.name,
+                                 comparison_png=out / report.comparison_png.name,
+                                 comparison_csv=out / report.comparison_csv.name)
     typer.echo(report.to_text())
 
 
@@ -268,6 +310,10 @@ def _check_dp_args(duration_s: float | None, out: Path, slewing_params: str | No
         finite("--duration-s", duration_s)
     if out.exists() and not out.is_dir():
         fail(f"--out {out} exists and is not a directory")
+    if out.is_dir():  # a missing --out: its parent is checked when the staged folder is made
+        from azimuthsim import io
+
+        io.check_writable_dir(out, "--out")
     if slewing_params is not None:
         from azimuthsim.params import load_params
 
@@ -295,22 +341,29 @@ def dp(
 ) -> None:
     """Run a DP scenario: vessel, environment, DP controller, allocation, thrusters."""
     _check_dp_args(duration_s, out, slewing_params)
-    from azimuthsim.dp.metrics import dp_metrics
+    from azimuthsim import io
+    from azimuthsim.dp.metrics import check_metrics_start
     from azimuthsim.dp.scenario import load_scenario
-    from azimuthsim.dp.simulator import simulate_dp
-    from azimuthsim.reports.dp import run_outputs
+    from azimuthsim.dp.simulator import run_options
+    from azimuthsim.reports.dp import run_metadata, stream_run
 
     sc = load_scenario(scenario)
-    total = duration_s if duration_s is not None else sc.duration_s
-    with progress_bar(1, "dp") as prog:
+    total, rng_seed = run_options(sc, thrusters, allocator, engine, duration_s, seed)
+    check_metrics_start(sc.metrics_start_s, total)
+    meta = run_metadata(sc, seed=rng_seed, duration_s=total,
+                        configurations=[(thrusters, allocator)],
+                        slewing_params=slewing_params, engine=engine)
+    # the staged folder is made (and --out's parent checked) before the simulation: the series
+    # is written into it as the run goes
+    with io.staged_folder(out, {"command": "dp", **meta}) as stage, \
+            progress_bar(1, "dp") as prog:
         task = prog.add_task("", total=total)
-        run = simulate_dp(sc, thrusters=thrusters, allocator=allocator, duration_s=duration_s,
-                          seed=seed, engine=engine, slewing_params=slewing_params,
-                          progress=lambda t: prog.update(task, completed=t,
-                                                         description=f"{t:.0f} s"))
-    make_out_dir(out)
-    files = run_outputs(run, out, sc.seed if seed is None else seed)
-    m = dp_metrics(run)
+        files, m = stream_run(sc, stage, thrusters=thrusters, allocator=allocator,
+                              duration_s=total, seed=rng_seed, engine=engine,
+                              slewing_params=slewing_params,
+                              progress=lambda t: prog.update(task, completed=t,
+                                                             description=f"{t:.0f} s"))
+        raise_if_interrupted()
     typer.echo(f"{sc.name} ({thrusters}/{allocator}): RMS position error "
                f"{m['rms_position_error_m']:.3f} m, max {m['max_position_error_m']:.3f} m, "
                f"max heading error {m['max_heading_error_deg']:.3f} deg, outside footprint "
@@ -328,23 +381,37 @@ def dp_compare(
 ) -> None:
     """Compare ideal/pinv, hydraulic/pinv, hydraulic/qp and hydraulic/qp-slew on a scenario."""
     _check_dp_args(duration_s, out, slewing_params)
+    from azimuthsim import io
+    from azimuthsim.dp.metrics import check_metrics_start
     from azimuthsim.dp.scenario import load_scenario
-    from azimuthsim.reports.dp import COMPARE_CONFIGS, compare_runs, comparison_outputs
+    from azimuthsim.dp.simulator import run_options
+    from azimuthsim.reports.dp import (
+        COMPARE_CONFIGS,
+        compare_runs,
+        comparison_outputs,
+        run_metadata,
+    )
 
     sc = load_scenario(scenario)
-    total = (duration_s if duration_s is not None else sc.duration_s) * len(COMPARE_CONFIGS)
+    duration, rng_seed = run_options(sc, "hydraulic", "qp-slew", "compiled", duration_s, seed)
+    check_metrics_start(sc.metrics_start_s, duration)
+    meta = run_metadata(sc, seed=rng_seed, duration_s=duration, configurations=COMPARE_CONFIGS,
+                        slewing_params=slewing_params)
+    total = duration * len(COMPARE_CONFIGS)
     done: dict[str, float] = {}
-    with progress_bar(1, "dp-compare") as prog:
-        task = prog.add_task("", total=total)
+    with io.staged_folder(out, {"command": "dp-compare", **meta}) as stage:
+        with progress_bar(1, "dp-compare") as prog:
+            task = prog.add_task("", total=total)
 
-        def tick(label: str, t: float) -> None:
-            done[label] = t
-            prog.update(task, completed=sum(done.values()), description=label)
+            def tick(label: str, t: float) -> None:
+                done[label] = t
+                prog.update(task, completed=sum(done.values()), description=label)
 
-        runs = compare_runs(sc, duration_s=duration_s, seed=seed, progress=tick,
-                            slewing_params=slewing_params)
-    make_out_dir(out)
-    _files, md = comparison_outputs(runs, out)
+            runs = compare_runs(sc, duration_s=duration, seed=rng_seed, progress=tick,
+                                slewing_params=slewing_params)
+        raise_if_interrupted()
+        _files, md = comparison_outputs(runs, stage, meta)
+        raise_if_interrupted()
     typer.echo(md)
 
 

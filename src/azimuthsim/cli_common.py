@@ -6,12 +6,13 @@ from __future__ import annotations
 import signal
 import sys
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from functools import wraps
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
 
 import typer
+from typer.core import TyperGroup
 
 from azimuthsim.errors import AzimuthsimError, finite_number
 
@@ -29,6 +30,38 @@ HealthyOpt = Annotated[
 LoadTorqueOpt = Annotated[
     float, typer.Option("--load-torque-Nm", help="Load torque T_L at the motor shaft, N*m.")
 ]
+
+
+def _one_line(text: str) -> str:
+    return " ".join(text.split())
+
+
+class OneLineErrors(TyperGroup):
+    """The application's click group: click's own parse errors (an unknown option or command,
+    a value that does not parse, a missing option) end as one line on stderr and exit 2, as
+    every other user error does, instead of click's usage box. ``--help`` is unchanged."""
+
+    def main(self, args: Sequence[str] | None = None, prog_name: str | None = None,
+             complete_var: str | None = None, standalone_mode: bool = True,
+             windows_expand_args: bool = True, **extra: Any) -> Any:
+        kwargs = dict(args=args, prog_name=prog_name, complete_var=complete_var,
+                      windows_expand_args=windows_expand_args, **extra)
+        if not standalone_mode:
+            return super().main(standalone_mode=False, **kwargs)
+        try:
+            rv = super().main(standalone_mode=False, **kwargs)
+        except typer.TyperException as exc:  # typer's click: UsageError, BadParameter, ...
+            ctx = getattr(exc, "ctx", None)
+            if type(exc).__name__ == "NoArgsIsHelpError" and ctx is not None:
+                typer.echo(ctx.get_help())  # a bare `azimuthsim` or `azimuthsim fmu`
+                sys.exit(2)
+            hint = f" (see: {ctx.command_path} --help)" if ctx is not None else ""
+            typer.echo(f"azimuthsim: error: {_one_line(exc.format_message())}{hint}", err=True)
+            sys.exit(2)
+        except typer.Abort:
+            typer.echo("azimuthsim: interrupted", err=True)
+            sys.exit(130)
+        sys.exit(rv if isinstance(rv, int) else 0)
 
 
 def fail(message: str) -> None:
@@ -92,8 +125,15 @@ def user_errors(func: F) -> F:
             return result
         except AzimuthsimError as exc:
             fail(str(exc))
+        except OSError as exc:  # a file-system error not caught where it happened
+            where = f"{exc.filename}: " if exc.filename else ""
+            fail(f"{where}{exc.strerror or exc}")
         except KeyboardInterrupt:
             _interrupted_exit()
+        except Exception:
+            if _interrupted.is_set():  # a library failed on the way out of a Ctrl-C (a plot
+                _interrupted_exit()  # cut short: "Invalid bounding box"): still an interrupt
+            raise
         finally:
             if main:
                 signal.signal(signal.SIGINT, previous)
@@ -110,12 +150,13 @@ def finite(name: str, value: float) -> float:
 
 
 def check_out_file(out: Path, suffix: str) -> None:
+    """Refuse an output file that could not be written, before any work (a wrong suffix, a
+    folder, a missing or unwritable parent, a name too long: io.check_output_file)."""
+    from azimuthsim import io
+
     if out.suffix.lower() != suffix:
         fail(f"--out must name a {suffix} file, got {out}")
-    if out.exists() and out.is_dir():
-        fail(f"--out {out} is a directory")
-    if not out.parent.exists():
-        fail(f"output directory {out.parent} does not exist")
+    io.check_output_file(out)
 
 
 def make_out_dir(out: Path) -> None:

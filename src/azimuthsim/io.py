@@ -24,7 +24,7 @@ from typing import IO, Any
 
 import numpy as np
 
-from azimuthsim.errors import OutputError
+from azimuthsim.errors import InputError, OutputError
 
 TEMP_PREFIX = ".azs-"
 
@@ -59,6 +59,7 @@ def check_writable_dir(folder: Path, what: str = "output directory") -> None:
     """Refuse (OutputError) a folder that does not exist or where no file can be created: a
     probe file is created and removed, which also catches read-only and special file systems."""
     folder = folder if str(folder) else Path(".")
+    _check_name_length(folder / "x")
     if not folder.is_dir():
         raise OutputError(f"{what} {folder} does not exist")
     try:
@@ -69,23 +70,60 @@ def check_writable_dir(folder: Path, what: str = "output directory") -> None:
         raise OutputError(f"cannot write to {what} {folder}: {exc.strerror or exc}") from None
 
 
+def available_memory_bytes() -> int:
+    """Memory the system can still give (Linux: MemAvailable; else free physical pages)."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_AVPHYS_PAGES"))
+    except (OSError, ValueError, AttributeError):
+        return 8 * 1024**3
+
+
+MEMORY_FRACTION = 0.8
+"""A run may plan to use at most this fraction of :func:`available_memory_bytes`."""
+
+
+def check_memory(nbytes: float, what: str) -> None:
+    """Refuse (InputError), before allocating, work whose memory cannot fit: the estimate and
+    what is available go into the message."""
+    avail = available_memory_bytes()
+    if nbytes > MEMORY_FRACTION * avail:
+        raise InputError(f"{what} needs about {nbytes / 1e9:.3g} GB of memory and "
+                         f"{avail / 1e9:.3g} GB are available: shorten the run or lengthen "
+                         "the period")
+
+
 def check_output_file(path: Path) -> None:
     """Refuse an output file that could not be written (a folder, a missing or unwritable
     parent, a name too long for the file system) before any work is done."""
     path = Path(path)
-    if path.exists() and path.is_dir():
-        raise OutputError(f"output path {path} is a directory")
+    _check_name_length(path)
+    try:
+        if path.exists() and path.is_dir():
+            raise OutputError(f"output path {path} is a directory")
+    except OSError as exc:
+        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
     parent = path.parent if str(path.parent) else Path(".")
     check_writable_dir(parent)
-    _check_name_length(path)
 
 
 def _check_name_length(path: Path) -> None:
+    """Refuse a path with a component longer than the file system allows (PC_NAME_MAX)."""
     parent = path.parent if str(path.parent) else Path(".")
     try:
         limit = os.pathconf(parent, "PC_NAME_MAX")
     except (OSError, ValueError):
         limit = 255
+    for part in path.parts:
+        if len(part.encode("utf-8", "surrogateescape")) > limit:
+            raise OutputError(f"output name {part[:40]}... is too long: {len(part)} bytes, "
+                              f"the file system allows {limit}")
     if len(path.name.encode("utf-8", "surrogateescape")) > limit:
         raise OutputError(f"output name {path.name[:40]}... is too long: {len(path.name)} "
                           f"bytes, the file system allows {limit}")
@@ -95,12 +133,12 @@ def _check_name_length(path: Path) -> None:
 def atomic_open(path: Path, mode: str = "w") -> Iterator[IO[Any]]:
     """Open a temporary file beside ``path``; on success it replaces ``path`` atomically."""
     path = Path(path)
+    _check_name_length(path)
     if path.exists() and path.is_dir():
         raise OutputError(f"output path {path} is a directory")
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
         raise OutputError(f"output directory {parent} does not exist")
-    _check_name_length(path)
     remove_stale_temporaries(path)
     try:
         fd, tmp = tempfile.mkstemp(prefix=_temp_stem(path) + ".", suffix=".tmp", dir=parent)
@@ -126,14 +164,25 @@ def atomic_open(path: Path, mode: str = "w") -> Iterator[IO[Any]]:
         raise
 
 
+MANIFEST = "azimuthsim-run.json"
+"""Written last into a run folder by :func:`staged_folder`: the files of the run and what made
+them (command, seed, parameter sets, version). A folder whose manifest is missing is not a
+whole run (a commit was cut short)."""
+
+
 @contextmanager
-def staged_folder(out: Path) -> Iterator[Path]:
-    """Build a run folder all or nothing: the caller writes into a temporary sibling, which on
-    success takes the place of ``out`` (an earlier folder there is moved aside first, then
-    removed). A reader sees the old folder whole or the new one whole, never a mix of two runs;
-    on an error or an interrupt the temporary is removed and ``out`` is left as it was.
-    Temporaries of killed runs into the same ``out`` are removed first."""
+def staged_folder(out: Path, meta: Mapping[str, Any] | None = None) -> Iterator[Path]:
+    """Build a run's files all or nothing. The caller writes into a temporary sibling folder;
+    on success its entries take the place of the same names in ``out`` (created if missing;
+    other entries of ``out``, say another command's results, are left alone), and the
+    manifest :data:`MANIFEST` (the entries and ``meta``) is written last. The entries the
+    previous manifest listed and this run does not write are removed. The commit removes
+    the old manifest first, moves the old entries aside and the new ones in (renames, no
+    copying), so a reader never sees two runs mixed under a manifest. On an error or an
+    interrupt the temporary is removed and ``out`` is left as it was. Temporaries of killed
+    runs into the same ``out`` are removed first."""
     out = Path(out)
+    _check_name_length(out)
     if out.exists() and not out.is_dir():
         raise OutputError(f"--out {out} exists and is not a directory")
     parent = out.parent if str(out.parent) else Path(".")
@@ -150,24 +199,47 @@ def staged_folder(out: Path) -> Iterator[Path]:
         stage = Path(tempfile.mkdtemp(prefix=stem + ".", suffix=".partial", dir=parent))
     except OSError as exc:
         raise OutputError(f"cannot write to {parent}: {exc.strerror or exc}") from None
+    old: Path | None = None
     try:
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(stage, 0o777 & ~umask)
         yield stage
-        old = None
-        if out.exists():
-            old = Path(tempfile.mkdtemp(prefix=stem + ".", suffix=".old", dir=parent))
-            os.rmdir(old)
-            os.replace(out, old)
-        os.replace(stage, out)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
+        entries = sorted(e.name for e in stage.iterdir())
+        out.mkdir(exist_ok=True)
+        check_writable_dir(out)
+        old = Path(tempfile.mkdtemp(prefix=stem + ".", suffix=".old", dir=parent))
+        manifest = out / MANIFEST
+        previous = _manifest_files(manifest)
+        if manifest.exists():
+            os.replace(manifest, old / MANIFEST)
+        for name in previous - set(entries):  # the earlier run's own files that this one lacks
+            if (out / name).exists():
+                os.replace(out / name, old / name)
+        for name in entries:
+            if (out / name).exists() or (out / name).is_symlink():
+                os.replace(out / name, old / name)
+            os.replace(stage / name, out / name)
+        write_json(manifest, {"files": entries, **(meta or {})})
     except BaseException as exc:
         shutil.rmtree(stage, ignore_errors=True)
         if isinstance(exc, OSError):
             raise OutputError(f"cannot write {out}: {exc.strerror or exc}") from None
         raise
+    finally:
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    shutil.rmtree(stage, ignore_errors=True)
+
+
+def _manifest_files(manifest: Path) -> set[str]:
+    """The plain entry names a run folder's manifest lists (none if it is absent or unreadable)."""
+    try:
+        files = json.loads(manifest.read_text("utf-8")).get("files", [])
+    except (OSError, ValueError, AttributeError):
+        return set()
+    return {f for f in files if isinstance(f, str) and f and "/" not in f and f not in (".", "..")
+            and f != MANIFEST}
 
 
 @contextmanager

@@ -12,6 +12,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 RAD_PER_DEG = math.pi / 180.0
+
+MAX_ANGLE_DEG = 1e6
+"""The largest |angle| an input may give (deg): thousands of turns, far below where the angle
+arithmetic in double precision loses its resolution (1e6 deg is resolved to 1e-10 deg). An
+angle beyond it is refused, never wrapped or clamped."""
+MAX_ANGLE_RAD = MAX_ANGLE_DEG * RAD_PER_DEG
 RAD_PER_S_PER_RPM = 2.0 * math.pi / 60.0
 PA_PER_MPA = 1.0e6
 PA_PER_BAR = 1.0e5

@@ -24,6 +24,7 @@ from scipy.optimize import minimize
 
 from azimuthsim.analysis.metrics import settling_time_s, signed_peak
 from azimuthsim.cosim.scheduler import SlewingRun, simulate_step
+from azimuthsim.errors import AzimuthsimError, DivergenceError
 from azimuthsim.params.schema import SlewingParams
 from azimuthsim.scenarios import paper
 
@@ -117,6 +118,10 @@ def residuals(p: SlewingParams, targets: Sequence[PeakTarget]) -> np.ndarray:
     return np.asarray(res)
 
 
+INVALID_COST = 1e6
+"""The cost of a trial set that is invalid or diverges (Nelder-Mead needs a number)."""
+
+
 @dataclass(frozen=True, slots=True)
 class CalibrationResult:
     params: SlewingParams
@@ -140,6 +145,8 @@ def calibrate(
     x0 = np.log([float(getattr(getattr(p, u.section), u.field)) for u in unknowns])
     x0 = np.clip(x0, lo, hi)
     count = [0]
+    valid = [0]
+    first_error: list[str] = []
 
     def cost(z: np.ndarray) -> float:
         count[0] += 1
@@ -147,15 +154,24 @@ def calibrate(
         try:
             q = with_values(p, unknowns, np.exp(zc))
             r = residuals(q, tg)
-        except Exception:  # an invalid corner of the box (e.g. flow above full stroke)
-            return 1e6
+        except AzimuthsimError as exc:  # an invalid corner (flow above full stroke), divergence
+            if not first_error:
+                first_error.append(str(exc))
+            return INVALID_COST
         c = float(np.sum(r**2) + np.sum((z - zc) ** 2))
+        if not math.isfinite(c):
+            return INVALID_COST
+        valid[0] += 1
         if progress is not None:
             progress(count[0], c)
         return c
 
     opt = minimize(cost, x0, method="Nelder-Mead",
                    options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-6})
+    if valid[0] == 0 or not float(opt.fun) < INVALID_COST:
+        why = f" (first: {first_error[0]})" if first_error else ""
+        raise DivergenceError(f"calibration found no finite cost in {count[0]} evaluations: "
+                              f"every trial set was invalid or diverged{why}; nothing written")
     best = np.exp(np.clip(opt.x, lo, hi))
     q = with_values(p, unknowns, best)
     return CalibrationResult(

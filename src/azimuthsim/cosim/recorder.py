@@ -11,6 +11,11 @@ STEP_COLUMNS = ("time_s", "setpoint_deg", "azimuth_deg", "slew_rate_rpm", "motor
                 "flow_L_per_s", "pressure_MPa", "motor_torque_Nm", "swash_fraction")
 
 
+CSV_BYTES_PER_ROW = 400
+"""Memory of one row of the step CSV while it is written: the edge-unit columns (9 x 8 bytes)
+and the text (9 numbers of up to 24 characters, with separators), rounded up."""
+
+
 def run_table(run: SlewingRun) -> dict[str, np.ndarray]:
     """Columns of ``azimuthsim step``'s CSV (edge units) from a run (SI)."""
     table = {

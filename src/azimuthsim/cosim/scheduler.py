@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from azimuthsim import io
 from azimuthsim.errors import DivergenceError, InputError, finite_number
 from azimuthsim.params.schema import SlewingParams
 from azimuthsim.slewing.kernels import StepLoop, step_loop
@@ -94,6 +95,21 @@ class SlewingRun:
     steering_target_rad: np.ndarray
 
 
+RUN_BYTES_PER_TICK = 256
+"""Memory of one inner tick of a step run: the recorded rows (8), the run's columns (12) and
+the temporaries that derive them, 8 bytes each, rounded up."""
+
+
+def check_step_size(s: StepScenario, extra_bytes_per_tick: float = 0.0) -> int:
+    """The step's ticks, after refusing (InputError) a run whose series cannot fit in memory
+    (``extra_bytes_per_tick``: what the caller adds per tick, e.g. the CSV text)."""
+    n = s.clock.ticks_for(s.duration_s)
+    io.check_memory((n + 1) * (RUN_BYTES_PER_TICK + extra_bytes_per_tick),
+                    f"a step run of {n + 1:,} ticks ({s.duration_s:g} s at "
+                    f"{s.inner_period_s:g} s)")
+    return n
+
+
 def healthy_count(p: SlewingParams, healthy_motors: int | None) -> int:
     n = p.motor.motors_installed if healthy_motors is None else healthy_motors
     if isinstance(n, bool) or not isinstance(n, int) or not 0 <= n <= p.motor.motors_installed:
@@ -112,8 +128,10 @@ def simulate_step(p: SlewingParams, s: StepScenario, *, engine: str = "python") 
     ``engine`` "python" runs the readable loop (:func:`simulate`: slewing.kernels.step_loop as
     Python); "compiled" runs numba's compilation of the same function
     (slewing.kernels.step_loop_compiled), and returns the same run (to rounding;
-    tests/test_kernels.py).
+    tests/test_kernels.py). A run whose series cannot fit in memory is refused first
+    (:func:`check_step_size`).
     """
+    check_step_size(s)
     if engine == "python":
         return _drive(p, s, float(s.target_rad), step_loop, None)
     if engine == "compiled":

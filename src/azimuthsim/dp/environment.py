@@ -45,7 +45,7 @@ from scipy.signal import lfilter
 from azimuthsim.dp.vessel import Vec, VesselConstants, VesselParams
 from azimuthsim.errors import ParameterError, TimingError
 from azimuthsim.jit import jitable
-from azimuthsim.params.fields import Validated, choice, degrees, quantity, read_table, table_keys
+from azimuthsim.params.fields import Validated, angle, choice, quantity, read_table, table_keys
 from azimuthsim.slewing.azimuth_optimizer import shortest_rotation
 
 Floats = NDArray[np.float64]
@@ -79,8 +79,7 @@ class EnvironmentChange(Validated):
     SECTION = "environment.change"
 
     time_s: float = quantity("s", "time the change starts", 0.0, 1e9, low_open=False)
-    rotate_rad: float = quantity("rad", "rotation of all directions (clockwise from above)",
-                                 edge=degrees("rotate_deg"))
+    rotate_rad: float = angle("rotation of all directions (clockwise from above)", "rotate_deg")
     ramp_s: float = quantity("s", "duration of the linear ramp (0: a step)", 0.0, 1e9,
                              low_open=False)
     scale: float = quantity("-", "factor on current and wind speeds and on the wave height", 0.0,
@@ -95,8 +94,8 @@ class EnvironmentParams(Validated):
 
     current_speed_m_per_s: float = quantity("m/s", "mean current speed V_c", 0.0, 5.0,
                                             default=0.0, low_open=False)
-    current_to_n_rad: float = quantity("rad", "direction the current flows TO (from north)",
-                                       default=0.0, edge=degrees("current_direction_deg"))
+    current_to_n_rad: float = angle("direction the current flows TO (from north)",
+                                    "current_direction_deg", default=0.0)
     current_variation_m_per_s: float = quantity(
         "m/s", "standard deviation of the Gauss-Markov speed variation", 0.0, 2.0, default=0.0,
         low_open=False,
@@ -105,16 +104,16 @@ class EnvironmentParams(Validated):
                                               1e7, default=600.0)
     wind_speed_m_per_s: float = quantity("m/s", "1-hour mean wind speed at 10 m", 0.0, 80.0,
                                          default=0.0, low_open=False)
-    wind_from_n_rad: float = quantity("rad", "direction the wind comes FROM (from north)",
-                                      default=0.0, edge=degrees("wind_direction_deg"))
+    wind_from_n_rad: float = angle("direction the wind comes FROM (from north)",
+                                   "wind_direction_deg", default=0.0)
     wind_gust_spectrum: str = choice("gust spectrum: froya (NORSOK N-003) or none (steady)",
                                      GUST_SPECTRA, default="froya")
     significant_wave_height_m: float = quantity("m", "significant wave height H_s", 0.0, 25.0,
                                                 default=0.0, low_open=False)
     peak_period_s: float = quantity("s", "spectral peak period T_p", 1.0, 40.0, default=10.0,
                                     low_open=False)
-    wave_from_n_rad: float = quantity("rad", "direction the waves come FROM (from north)",
-                                      default=0.0, edge=degrees("wave_direction_deg"))
+    wave_from_n_rad: float = angle("direction the waves come FROM (from north)",
+                                   "wave_direction_deg", default=0.0)
     wave_jonswap_gamma: float = quantity("-", "JONSWAP peak enhancement factor gamma", 1.0,
                                          10.0, default=3.3, low_open=False)
     changes: tuple[EnvironmentChange, ...] = ()

@@ -21,8 +21,8 @@ from azimuthsim.errors import ParameterError, finite_number
 from azimuthsim.jit import jitable
 from azimuthsim.params.fields import (
     Validated,
+    angle,
     choice,
-    degrees,
     flag,
     quantity,
     read_table,
@@ -45,8 +45,8 @@ class ThrusterSpec(Validated):
     reverse_thrust_fraction: float = quantity(
         "-", "tunnel: reverse capacity as a fraction of max_thrust_N (azimuth: 0)", 0.0, 1.0,
         low_open=False, default=0.0)
-    angle_rad: float = quantity("rad", "tunnel: fixed thrust direction from +x towards +y",
-                                default=math.pi / 2, edge=degrees("angle_deg"))
+    angle_rad: float = angle("tunnel: fixed thrust direction from +x towards +y", "angle_deg",
+                             default=math.pi / 2)
     forbidden_sectors_rad: tuple[tuple[float, float], ...] = field(default=())
     # per sector, the thruster whose inflow it protects ("" : always kept); a sector lapses
     # while that thruster is unavailable (active_sectors)

@@ -1,59 +1,166 @@
-"""DP performance metrics of a run (computed from the recorded vessel-rate series)."""
+"""DP performance metrics of a run, from its recorded vessel-rate rows.
+
+One definition, two feeds: :class:`MetricsAccumulator` takes the rows block by block (a row
+sink of dp.simulator.simulate_dp, so that ``azimuthsim dp`` has its metrics without keeping
+the series), and :func:`dp_metrics` feeds it a DPRun's columns in the same blocks of
+dp.simulator.CHUNK_ROWS rows. Sums are taken per block and then added, so the two give the
+same bits; a run of one block sums exactly as a single numpy sum over the run.
+"""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
 from azimuthsim import units
 from azimuthsim.dp.layout import active_sectors, in_sector
-from azimuthsim.dp.simulator import DPRun
+from azimuthsim.dp.scenario import DPScenario
+from azimuthsim.dp.simulator import CHUNK_ROWS, DPRun
+from azimuthsim.errors import InputError
 
 FOOTPRINT_RADIUS_M = 2.0
 FOOTPRINT_HEADING_RAD = math.radians(1.0)
 
+SELECT_EPS_S = 1e-12
+"""A row at t >= metrics start - this counts (row times are multiples of the inner period)."""
+
+
+def check_metrics_start(start_s: float, end_s: float) -> None:
+    """Refuse a metrics window that holds no time: ``start_s`` at or beyond the run's end."""
+    if not start_s < end_s:
+        raise InputError(f"metrics_start_s = {start_s:g} s is at or beyond the end of the run "
+                         f"(duration {end_s:g} s): the metrics would cover nothing; give a "
+                         "longer duration or an earlier metrics_start_s")
+
+
+def _max(a: float | None, b: float) -> float:
+    """max that propagates a NaN as numpy's does."""
+    return b if a is None else float(np.maximum(a, b))
+
+
+class MetricsAccumulator:
+    """The metrics of :func:`dp_metrics`, accumulated over blocks of rows in time order.
+
+    Also a dp.simulator.RowSink (``begin``/``write_rows``). ``start_s``: the metrics start
+    (default: the scenario's metrics_start_s), ``end_s``: the run's end, both checked here
+    (:func:`check_metrics_start`), before any row, and again on the last row recorded.
+    """
+
+    def __init__(self, scenario: DPScenario, *, end_s: float,
+                 start_s: float | None = None) -> None:
+        self.start_s = float(scenario.metrics_start_s if start_s is None else start_s)
+        check_metrics_start(self.start_s, end_s)
+        self._power = tuple(f"{s.name}_shaft_power_W" for s in scenario.thrusters)
+        self._azimuths = tuple(f"{s.name}_azimuth_rad" for s in scenario.thrusters
+                               if s.kind == "azimuth")
+        self._index: dict[str, int] = {}
+        self._dt: float | None = None
+        self._t_last: float | None = None
+        self._n = 0
+        self._n_outside = 0
+        self._sum_e2 = self._sum_h2 = self._sum_power = self._sum_f2 = 0.0
+        self._max_e: float | None = None
+        self._max_h: float | None = None
+        self._max_f: float | None = None
+        self._max_m: float | None = None
+        self._travel = dict.fromkeys(self._azimuths, 0.0)
+        self._last_az: dict[str, float] = {}
+
+    # the row sink
+    def begin(self, columns: Sequence[str], n_rows: int) -> None:
+        del n_rows
+        self._index = {c: j for j, c in enumerate(columns)}
+
+    def write_rows(self, rows: np.ndarray) -> None:
+        needed = ("time_s", "position_error_m", "heading_error_rad", "shortfall_x_N",
+                  "shortfall_y_N", "shortfall_n_Nm", *self._power, *self._azimuths)
+        self.add({c: np.ascontiguousarray(rows[:, self._index[c]]) for c in needed})
+
+    def add(self, c: Mapping[str, np.ndarray]) -> None:
+        """The next block of rows, by column (SI names of dp.kernels.column_names)."""
+        t = c["time_s"]
+        if t.size == 0:
+            return
+        if self._dt is None:
+            self._dt = float(t[1] - t[0]) if t.size > 1 else 0.0
+        self._t_last = float(t[-1])
+        sel = t >= self.start_s - SELECT_EPS_S
+        n = int(np.count_nonzero(sel))
+        if n == 0:
+            return
+        e = c["position_error_m"][sel]
+        h = c["heading_error_rad"][sel]
+        outside = (e > FOOTPRINT_RADIUS_M) | (np.abs(h) > FOOTPRINT_HEADING_RAD)
+        power = sum(c[name][sel] for name in self._power)
+        for name in self._azimuths:
+            az = c[name][sel]
+            if name in self._last_az:
+                az = np.concatenate(([self._last_az[name]], az))
+            self._travel[name] += float(np.sum(np.abs(np.diff(az))))
+            self._last_az[name] = float(az[-1])
+        force_short = np.hypot(c["shortfall_x_N"][sel], c["shortfall_y_N"][sel])
+        moment_short = np.abs(c["shortfall_n_Nm"][sel])
+        self._n += n
+        self._n_outside += int(np.count_nonzero(outside))
+        self._sum_e2 += float(np.sum(e**2))
+        self._sum_h2 += float(np.sum(h**2))
+        self._sum_power += float(np.sum(power))
+        self._sum_f2 += float(np.sum(force_short**2))
+        self._max_e = _max(self._max_e, float(np.max(e)))
+        self._max_h = _max(self._max_h, float(np.max(np.abs(h))))
+        self._max_f = _max(self._max_f, float(np.max(force_short)))
+        self._max_m = _max(self._max_m, float(np.max(moment_short)))
+
+    def result(self) -> dict[str, float]:
+        """The metrics of the rows added so far (at least the run's last row)."""
+        if self._t_last is None:
+            raise InputError("the metrics have no rows: the run recorded nothing")
+        check_metrics_start(self.start_s, self._t_last)
+        assert self._dt is not None and self._max_e is not None and self._max_h is not None
+        assert self._max_f is not None and self._max_m is not None
+        travel = 0.0
+        for name in self._azimuths:
+            travel += self._travel[name]
+        dt, n = self._dt, self._n
+        return {
+            "duration_s": self._t_last,
+            "metrics_from_s": self.start_s,
+            "rms_position_error_m": float(np.sqrt(np.float64(self._sum_e2) / n)),
+            "max_position_error_m": self._max_e,
+            "max_heading_error_deg": float(units.rad_to_deg(self._max_h)),
+            "rms_heading_error_deg": float(units.rad_to_deg(
+                np.sqrt(np.float64(self._sum_h2) / n))),
+            "time_outside_footprint_s": float(self._n_outside * dt),
+            "shaft_energy_MJ": float(self._sum_power * dt / 1e6),
+            "total_azimuth_travel_deg": float(units.rad_to_deg(travel)),
+            "rms_allocation_shortfall_force_kN": float(
+                np.sqrt(np.float64(self._sum_f2) / n) / 1e3),
+            "max_allocation_shortfall_force_kN": self._max_f / 1e3,
+            "max_allocation_shortfall_moment_kNm": self._max_m / 1e3,
+        }
+
 
 def dp_metrics(run: DPRun, *, settle_s: float | None = None) -> dict[str, float]:
     """Metrics over the run from ``settle_s`` on (default: the scenario's metrics_start_s), to
-    leave out the start-up transient (the vessel starts at rest with idle thrusters).
+    leave out the start-up transient (the vessel starts at rest with idle thrusters); a start
+    at or beyond the run's end is refused (InputError), never moved.
 
     Position error: horizontal distance from the operator's setpoint; heading error: wrapped
     difference to the setpoint heading. Energy: the thrusters' shaft energy (actuator-disc power
     over each thruster's figure of merit, dp.thrusters.shaft_power). Azimuth travel: total
-    angle turned by all azimuth thrusters.
+    angle turned by all azimuth thrusters. Computed by :class:`MetricsAccumulator` over blocks
+    of dp.simulator.CHUNK_ROWS rows, as a streamed run is.
     """
     c = run.columns
     t = c["time_s"]
-    start = run.scenario.metrics_start_s if settle_s is None else settle_s
-    if start >= t[-1]:
-        start = 0.0
-    sel = t >= start - 1e-12
-    dt = float(t[1] - t[0]) if t.size > 1 else 0.0
-    e = c["position_error_m"][sel]
-    h = c["heading_error_rad"][sel]
-    outside = (e > FOOTPRINT_RADIUS_M) | (np.abs(h) > FOOTPRINT_HEADING_RAD)
-    power = sum(c[f"{n}_shaft_power_W"][sel] for n in run.thruster_names)
-    travel = 0.0
-    for s in run.scenario.thrusters:
-        if s.kind == "azimuth":
-            travel += float(np.sum(np.abs(np.diff(c[f"{s.name}_azimuth_rad"][sel]))))
-    force_short = np.hypot(c["shortfall_x_N"][sel], c["shortfall_y_N"][sel])
-    moment_short = np.abs(c["shortfall_n_Nm"][sel])
-    return {
-        "duration_s": float(t[-1]),
-        "metrics_from_s": float(start),
-        "rms_position_error_m": float(np.sqrt(np.mean(e**2))),
-        "max_position_error_m": float(np.max(e)),
-        "max_heading_error_deg": float(units.rad_to_deg(np.max(np.abs(h)))),
-        "rms_heading_error_deg": float(units.rad_to_deg(np.sqrt(np.mean(h**2)))),
-        "time_outside_footprint_s": float(np.count_nonzero(outside) * dt),
-        "shaft_energy_MJ": float(np.sum(power) * dt / 1e6),
-        "total_azimuth_travel_deg": float(units.rad_to_deg(travel)),
-        "rms_allocation_shortfall_force_kN": float(np.sqrt(np.mean(force_short**2)) / 1e3),
-        "max_allocation_shortfall_force_kN": float(np.max(force_short) / 1e3),
-        "max_allocation_shortfall_moment_kNm": float(np.max(moment_short) / 1e3),
-    }
+    if t.size == 0:
+        raise InputError("the metrics have no rows: the run recorded nothing")
+    acc = MetricsAccumulator(run.scenario, end_s=float(t[-1]), start_s=settle_s)
+    for r0 in range(0, t.size, CHUNK_ROWS):
+        acc.add({k: v[r0:r0 + CHUNK_ROWS] for k, v in c.items()})
+    return acc.result()
 
 
 def thrust_inside_sectors(run: DPRun) -> dict[str, float]:

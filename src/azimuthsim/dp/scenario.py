@@ -19,6 +19,7 @@ File layout (see src/azimuthsim/dp/scenarios/*.toml for complete examples)::
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -29,8 +30,10 @@ from azimuthsim.dp.layout import ThrusterSpec, check_inside_hull, layout_from_li
 from azimuthsim.dp.vessel import VesselParams, load_vessel
 from azimuthsim.errors import ParameterError
 from azimuthsim.io import load_named_toml
+from azimuthsim.params import load_params
 from azimuthsim.params.fields import (
     Validated,
+    angle,
     choice,
     degrees,
     integer,
@@ -54,8 +57,7 @@ class SetpointChange(Validated):
     time_s: float = quantity("s", "time the setpoint takes effect", 0.0, low_open=False)
     north_m: float = quantity("m", "setpoint north of the origin")
     east_m: float = quantity("m", "setpoint east of the origin")
-    heading_rad: float = quantity("rad", "heading setpoint (from north, clockwise)",
-                                  edge=degrees("heading_deg"))
+    heading_rad: float = angle("heading setpoint (from north, clockwise)", "heading_deg")
 
 
 FAULT_KINDS = ("motors-lost", "thruster-lost")
@@ -105,8 +107,7 @@ class _VesselTable(Validated):
     model: str = text("vessel: a shipped name (hysy286) or a TOML path", default="hysy286")
     initial_north_m: float = quantity("m", "initial position north", default=0.0)
     initial_east_m: float = quantity("m", "initial position east", default=0.0)
-    initial_heading_rad: float = quantity("rad", "initial heading", default=0.0,
-                                          edge=degrees("initial_heading_deg"))
+    initial_heading_rad: float = angle("initial heading", "initial_heading_deg", default=0.0)
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)
@@ -116,7 +117,7 @@ class _NoiseTable(Validated):
     position_std_m: float = quantity("m", "standard deviation of the position measurement",
                                      0.0, low_open=False, default=0.0)
     heading_std_rad: float = quantity("rad", "standard deviation of the heading measurement",
-                                      0.0, low_open=False, default=0.0,
+                                      0.0, math.pi, low_open=False, default=0.0,
                                       edge=degrees("heading_std_deg"))
 
 
@@ -249,7 +250,18 @@ def _faults(data: dict[str, Any], source: str,
     if not isinstance(raw_faults, list):
         raise ParameterError(f"{source}: fault must be a list of [[fault]] tables")
     names = {s.name: s for s in specs}
-    return tuple(_fault(f, f"fault[{i}]", source, names) for i, f in enumerate(raw_faults))
+    faults = tuple(_fault(f, f"fault[{i}]", source, names) for i, f in enumerate(raw_faults))
+    lost: dict[str, int] = {}
+    for f in faults:
+        if f.kind == "motors-lost":
+            lost[f.thruster] = lost.get(f.thruster, 0) + f.motors
+    for name, n in lost.items():
+        installed = load_params(names[name].slewing_params).motor.motors_installed
+        if n > installed:
+            raise ParameterError(f"{source}: the motors-lost faults of {name} lose {n} motors "
+                                 f"and its slewing set {names[name].slewing_params} has "
+                                 f"{installed}")
+    return faults
 
 
 def scenario_from_dict(data: dict[str, Any], source: str) -> DPScenario:

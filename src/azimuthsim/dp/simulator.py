@@ -23,16 +23,25 @@ period (zero-order hold).
 Execution: this function stops at the event ticks (outer ticks, faults, setpoint changes, the
 end) for steps 1-3, and runs the ticks between two events through dp.kernels.dp_segment
 (steps 2, 4 and 5), compiled or as plain Python (``engine``; docs/architecture.md).
+
+Rows: the kernels record row k / N_v into one (rows, columns) array indexed by the absolute row
+number (:class:`RowWindow`); the completed rows are handed on in blocks of :data:`CHUNK_ROWS`
+to row sinks (:class:`RowSink`: the in-memory :class:`ColumnSink` by default, a parquet
+writer and the metrics' accumulator for ``azimuthsim dp``) and their memory is given back, so
+that a long run's memory stays flat (docs/performance.md).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+import mmap
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
+from azimuthsim import io
 from azimuthsim.dp import thrusters as thr
 from azimuthsim.dp.allocation import make_allocator
 from azimuthsim.dp.dp_controller import add_measurement_noise, design_gains, dp_update
@@ -79,6 +88,87 @@ class DPRun:
 
 ENGINES = ("compiled", "python")
 
+CHUNK_ROWS = 36_000
+"""Rows handed to the row sinks at a time (an hour at the default 10 Hz vessel rate): a
+parquet row group of ``azimuthsim dp``, and the summation block of dp.metrics, which sums the
+same blocks whether the rows come from memory or from a stream."""
+
+
+class RowSink(Protocol):
+    """Where the rows of a run go, block by block, in time order."""
+
+    def begin(self, columns: Sequence[str], n_rows: int) -> None:
+        """Called once before the first block: the column names (dp.kernels.column_names, SI)
+        and the number of rows the run will record."""
+
+    def write_rows(self, rows: np.ndarray) -> None:
+        """The next rows, (m, columns), SI; valid only during the call (copy what is kept)."""
+
+
+class ColumnSink:
+    """The in-memory sink: every row, as one contiguous array per column (DPRun.columns)."""
+
+    def __init__(self) -> None:
+        self.columns: dict[str, np.ndarray] = {}
+        self._filled = 0
+
+    def begin(self, columns: Sequence[str], n_rows: int) -> None:
+        self.columns = {c: np.zeros(n_rows) for c in columns}
+        self._filled = 0
+
+    def write_rows(self, rows: np.ndarray) -> None:
+        m = rows.shape[0]
+        for j, col in enumerate(self.columns.values()):
+            col[self._filled:self._filled + m] = rows[:, j]
+        self._filled += m
+
+
+class RowWindow:
+    """The run's rows as the kernels write them: one (n_rows, n_columns) float64 array indexed
+    by the absolute row number, of which only the rows not yet handed on occupy memory.
+
+    The array lies in a private anonymous memory mapping (zero pages until written); the rows
+    handed on to the sinks are never written or read again, and their whole pages are given
+    back to the system (madvise MADV_DONTNEED). Where the platform has no madvise the pages
+    stay (memory as before, the streaming otherwise the same)."""
+
+    def __init__(self, n_rows: int, n_columns: int, sinks: Sequence[RowSink],
+                 chunk_rows: int | None = None) -> None:
+        self._sinks = tuple(sinks)
+        self._chunk = CHUNK_ROWS if chunk_rows is None else chunk_rows
+        self._row_bytes = 8 * n_columns
+        nbytes = max(1, n_rows * self._row_bytes)
+        self._map: mmap.mmap | None = None
+        if hasattr(mmap, "MADV_DONTNEED") and hasattr(mmap, "MAP_ANONYMOUS"):
+            self._map = mmap.mmap(-1, nbytes, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
+            flat = np.frombuffer(self._map, dtype=np.float64, count=n_rows * n_columns)
+            self.rows = flat.reshape(n_rows, n_columns)
+        else:  # pragma: no cover - platforms without madvise
+            self.rows = np.zeros((n_rows, n_columns))
+        self._done = 0  # rows handed on
+        self._released = 0  # bytes given back, from the start
+
+    def complete(self, n_rows_done: int) -> None:
+        """Rows 0 .. n_rows_done - 1 are recorded: hand on every whole block among them."""
+        while n_rows_done - self._done >= self._chunk:
+            self._hand_on(self._chunk)
+
+    def finish(self) -> None:
+        """Every row is recorded: hand on the rest."""
+        while self._done < self.rows.shape[0]:
+            self._hand_on(min(self._chunk, self.rows.shape[0] - self._done))
+
+    def _hand_on(self, m: int) -> None:
+        block = self.rows[self._done:self._done + m]
+        for s in self._sinks:
+            s.write_rows(block)
+        self._done += m
+        if self._map is not None:
+            end = (self._done * self._row_bytes) // mmap.PAGESIZE * mmap.PAGESIZE
+            if end > self._released:
+                self._map.madvise(mmap.MADV_DONTNEED, self._released, end - self._released)
+                self._released = end
+
 
 def _first_tick_at(clock: Clock, t_s: float, eps_s: float) -> int:
     """The first inner tick k with t_k >= t_s - eps_s."""
@@ -90,9 +180,17 @@ def _first_tick_at(clock: Clock, t_s: float, eps_s: float) -> int:
     return k
 
 
-def _check_run_args(sc: DPScenario, thrusters: str, allocator: str, engine: str,
-                    duration_s: float | None, seed: int | None) -> tuple[float, int]:
-    """The run's options checked; (duration in s, seed of the environment)."""
+ENVIRONMENT_BYTES_PER_SAMPLE = 256
+"""Memory of one vessel step of the precomputed environment (dp.environment's series: wind
+speed and direction, wave direction and drift, current, and the temporaries of their
+synthesis), rounded up; the time series itself streams (:class:`RowWindow`) unless it is kept
+in memory."""
+
+
+def run_options(sc: DPScenario, thrusters: str, allocator: str, engine: str,
+                duration_s: float | None, seed: int | None) -> tuple[float, int]:
+    """The run's options checked (InputError), as simulate_dp checks them before it starts:
+    (duration in s, seed of the environment), the scenario's where not given."""
     if thrusters not in THRUSTER_MODES:
         raise InputError(f"--thrusters must be one of {', '.join(THRUSTER_MODES)}, "
                          f"got {thrusters!r}")
@@ -131,8 +229,13 @@ def simulate_dp(
     progress: Callable[[float], None] | None = None,
     engine: str = "compiled",
     slewing_params: str | None = None,
+    sinks: Sequence[RowSink] | None = None,
 ) -> DPRun:
     """Run a DP scenario (module docstring for the tick order).
+
+    ``sinks``: where the rows go (:class:`RowSink`, in blocks of :data:`CHUNK_ROWS`); None
+    keeps them in memory (a :class:`ColumnSink`), as DPRun.columns. With sinks given,
+    DPRun.columns is empty: what the sinks kept is theirs.
 
     ``slewing_params`` (a set name or TOML path) runs every hydraulic azimuth with that slewing
     parameter set instead of the layout's (``--slewing-params``).
@@ -141,7 +244,7 @@ def simulate_dp(
     dp.kernels.dp_segment_compiled, "python" runs the same function as plain Python (the
     readable path; same answers to the last bits, some 100 times slower).
     """
-    duration, rng_seed = _check_run_args(sc, thrusters, allocator, engine, duration_s, seed)
+    duration, rng_seed = run_options(sc, thrusters, allocator, engine, duration_s, seed)
 
     clock = sc.clock
     n_ticks = clock.ticks_for(duration)
@@ -151,6 +254,13 @@ def simulate_dp(
     specs = sc.thrusters
     names = tuple(s.name for s in specs)
     models = [thr.thruster_model(s, thrusters, slewing_params) for s in specs]
+    thr.check_motor_faults(models, [(f.thruster, f.motors) for f in sc.faults
+                                    if f.kind == "motors-lost"])
+    samples = n_ticks // nv + 2
+    per_sample = ENVIRONMENT_BYTES_PER_SAMPLE + (
+        8 * len(column_names(names)) if sinks is None else 0)
+    io.check_memory(samples * per_sample, f"a DP run of {samples:,} vessel steps "
+                                          f"({duration:g} s at {h_v:g} s)")
     fleet = thr.Fleet.build(models, 0.0)  # azimuths start pointing forward
     decay = np.array([math.exp(-h_in / s.thrust_time_constant_s) for s in specs])
     x = np.array([*sc.initial_eta_n, 0.0, 0.0, 0.0])  # (eta_n, nu_b)
@@ -168,7 +278,14 @@ def simulate_dp(
     is_azimuth = np.array([s.kind == "azimuth" for s in specs])
     hydraulic = np.array([m.hydraulic for m in models])
 
-    out = np.zeros((n_ticks // nv + 1, len(column_names(names))))
+    columns = column_names(names)
+    n_rows = n_ticks // nv + 1
+    memory = ColumnSink() if sinks is None else None
+    targets: Sequence[RowSink] = [memory] if memory is not None else sinks or []
+    for sink in targets:
+        sink.begin(columns, n_rows)
+    recorder = RowWindow(n_rows, len(columns), targets)
+    out = recorder.rows
     tau_cmd = np.zeros(3)
     shortfall = np.zeros(3)
     thrust_cmd = np.zeros(len(specs))
@@ -191,6 +308,7 @@ def simulate_dp(
 
     for idx, k in enumerate(ticks):
         t = clock.time_s(k)
+        recorder.complete((k + nv - 1) // nv)  # the rows before t_k are recorded
         # 1. faults due at t_k
         _apply_faults_due(pending, t, fleet, names)
         sp = sc.setpoint_at(t)
@@ -268,8 +386,8 @@ def simulate_dp(
                       x=x, vk=vk, env=env_samples, cmd=cmd, fleet=arrays, out=out)
         if bad >= 0:
             raise _diverged(clock.time_s(bad), x, fleet, names)
-    cols = {c: np.ascontiguousarray(out[:, j]) for j, c in enumerate(column_names(names))}
-    return DPRun(sc, thrusters, allocator, cols, names)
+    recorder.finish()
+    return DPRun(sc, thrusters, allocator, memory.columns if memory is not None else {}, names)
 
 
 def _diverged(t_s: float, x: np.ndarray, fleet: thr.Fleet | None = None,

@@ -37,6 +37,7 @@ from typing import NamedTuple
 import numpy as np
 
 from azimuthsim.dp.layout import ThrusterSpec, active_sectors, rotation_avoiding
+from azimuthsim.errors import InputError
 from azimuthsim.jit import jitable
 from azimuthsim.params import load_params
 from azimuthsim.params.schema import SlewingParams
@@ -71,6 +72,20 @@ def thruster_model(spec: ThrusterSpec, thrusters: str,
         return ThrusterModel(spec, False, None, None)
     p = load_params(spec.slewing_params if slewing_params is None else slewing_params)
     return ThrusterModel(spec, True, p, plant_constants(p))
+
+
+def check_motor_faults(models: list[ThrusterModel], lost: list[tuple[str, int]]) -> None:
+    """Refuse (InputError), before a run, motors-lost faults that lose more motors of a
+    thruster than it has: ``lost`` holds (thruster name, motors) of every such fault."""
+    installed = {m.spec.name: m.slewing_params.motor.motors_installed for m in models
+                 if m.slewing_params is not None}
+    total: dict[str, int] = {}
+    for name, motors in lost:
+        total[name] = total.get(name, 0) + motors
+    for name, n in total.items():
+        if name in installed and n > installed[name]:
+            raise InputError(f"thruster {name}: its motors-lost faults lose {n} motors and "
+                             f"{installed[name]} are installed")
 
 
 @jitable
@@ -198,8 +213,12 @@ class Fleet:
         self.available[i] = 0.0
 
     def lose_motors(self, i: int, motors: int) -> None:
-        """``motors`` more of thruster i's slewing motors fail: its displacement shrinks."""
-        self.healthy_motors[i] = max(0, int(self.healthy_motors[i]) - motors)
+        """``motors`` more of thruster i's slewing motors fail: its displacement shrinks. Losing
+        more motors than are still healthy is refused (InputError), never clamped."""
+        if not 0 <= motors <= int(self.healthy_motors[i]):
+            raise InputError(f"thruster {self.models[i].spec.name}: a fault loses {motors} "
+                             f"motors and {int(self.healthy_motors[i])} are healthy")
+        self.healthy_motors[i] = int(self.healthy_motors[i]) - motors
         p = self.models[i].slewing_params
         if p is not None:
             self.displacement_m3_per_rad[i] = p.total_displacement_m3_per_rad(

@@ -18,12 +18,15 @@ the native scheduler (docs/architecture.md, "Tick-by-tick order"):
 
 The inputs are those set before the step and are held over it (zero-order hold). With the outer
 loop outside, its command (phi*, K_P, K_D) is an input, held the same way. A step that is not a
-whole multiple of T_in, or that does not start at the FMU's own time, is refused before anything
-changes, as is a non-finite or out-of-range input.
+whole multiple of T_in, that spans more than ``MAX_PERIODS_PER_STEP`` ticks, that would take the
+integer-nanosecond clock beyond int64, or that does not start at the FMU's own time, is refused
+before anything changes, as is a non-finite or out-of-range input (every input is checked at
+every step, whether the mode uses it or not).
 
 Controller: a sampled map. At each communication point its outputs are the outer command for
 the inputs set there (``outer_update``), so it "runs" at whatever rate the host samples it;
-every communication step must be a whole multiple of ``outer_period_s``.
+every communication step must be a whole multiple of ``outer_period_s`` (at most
+``MAX_PERIODS_PER_STEP`` of them) and its inputs must be finite.
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ from typing import NamedTuple
 import numpy as np
 
 from azimuthsim.cosim.scheduler import diagnose, step_loop_config
-from azimuthsim.errors import DivergenceError, InputError, TimingError, finite_number
+from azimuthsim.errors import DivergenceError, InputError, TimingError
 from azimuthsim.params.schema import SlewingParams
 from azimuthsim.slewing.gear import motor_angle_from_azimuth
 from azimuthsim.slewing.kernels import step_loop
@@ -54,21 +57,46 @@ _NO_ROWS = np.empty((8, 0))
 # 1e-4 of the 10 ms inner period and 1e7 times the rounding of t = 1e4 s.
 TIME_TOLERANCE_NS = 1_000
 
+MAX_PERIODS_PER_STEP = 1_000_000
+"""The most periods one communication step may span: inner ticks of the thruster (10 000 s at
+T_in = 0.01 s; about half a minute of computing at one RK4 substep per tick), outer periods of the
+controller. A longer step is refused (fmi2Discard) instead of blocking the host for minutes."""
+
+INT64_MAX_NS = 2**63 - 1
+"""The FMU's time is an integer number of nanoseconds; like libcosim's, it must fit an int64
+(|t| <= 9223372036.854775807 s, about 292 years)."""
+_INT64_MAX_S = INT64_MAX_NS / NS_PER_S
+
 
 def time_to_ns(time_s: float, *, name: str) -> int:
     """A communication point in integer nanoseconds (0 and negative start times allowed)."""
-    if isinstance(time_s, bool) or not isinstance(time_s, int | float) or not math.isfinite(
-            time_s):
-        raise TimingError(f"{name} must be a finite number of seconds, got {time_s!r}")
+    if isinstance(time_s, bool) or not isinstance(time_s, int | float) or not (
+            math.isfinite(time_s) and abs(time_s) <= _INT64_MAX_S):
+        raise TimingError(f"{name} = {time_s!r} s is out of range: allowed "
+                          f"-{_INT64_MAX_S!r} <= t <= {_INT64_MAX_S!r} s (int64 nanoseconds)")
     return round(time_s * NS_PER_S)
 
 
-def whole_steps(step_s: float, period_ns: int, *, period_name: str) -> int:
+def whole_steps(step_s: float, period_ns: int, *, period_name: str,
+                max_periods: int | None = None) -> int:
     """How many periods a communication step is; refuses a step that is not a whole multiple.
 
     The step is compared in integer nanoseconds (timing.seconds_to_ns), never rounded to the
-    nearest multiple: 0.015 s with a 0.01 s period is an error, not one or two ticks.
+    nearest multiple: 0.015 s with a 0.01 s period is an error, not one or two ticks. With
+    ``max_periods``, a step of more periods than that is refused too (before it is converted to
+    nanoseconds, so no step size overflows the conversion).
     """
+    if max_periods is not None and isinstance(step_s, int | float) and not isinstance(
+            step_s, bool) and step_s * NS_PER_S > max_periods * period_ns + 0.5:
+        max_s = max_periods * period_ns / NS_PER_S
+        raise TimingError(
+            f"communication step {step_s!r} s is out of range: allowed 0 < h <= {max_s!r} s "
+            f"({max_periods} times the {period_name} {period_ns / NS_PER_S!r} s)"
+        )
+    if isinstance(step_s, int | float) and not isinstance(step_s, bool) and math.isfinite(
+            step_s) and step_s > _INT64_MAX_S:
+        raise TimingError(f"communication step {step_s!r} s is out of range: allowed "
+                          f"0 < h <= {_INT64_MAX_S!r} s (int64 nanoseconds)")
     step_ns = seconds_to_ns(step_s, name="communication step")
     if step_ns % period_ns != 0:
         raise TimingError(
@@ -76,6 +104,25 @@ def whole_steps(step_s: float, period_ns: int, *, period_name: str) -> int:
             f"{period_ns / NS_PER_S!r} s; the FMU does not round steps"
         )
     return step_ns // period_ns
+
+
+def check_period(period_s: float, name: str) -> float:
+    """A period the integer-nanosecond clock can hold (Clock checks the rest: > 0, whole ns)."""
+    if isinstance(period_s, int | float) and not isinstance(period_s, bool) and math.isfinite(
+            period_s) and period_s > _INT64_MAX_S:
+        raise TimingError(f"{name} = {period_s!r} s is out of range: allowed "
+                          f"0 < x <= {_INT64_MAX_S!r} s (int64 nanoseconds)")
+    return period_s
+
+
+def check_end_time(time_ns: int, step_s: float, end_ns: int) -> None:
+    """Refuses a step whose end the FMU's int64-nanosecond clock cannot hold."""
+    if not -INT64_MAX_NS - 1 <= end_ns <= INT64_MAX_NS:
+        raise TimingError(
+            f"communication step {step_s!r} s is out of range: it would take the FMU's time "
+            f"from {time_ns / NS_PER_S!r} s to {end_ns / NS_PER_S!r} s; allowed "
+            f"t + h <= {_INT64_MAX_S!r} s (int64 nanoseconds)"
+        )
 
 
 def check_time(current_time_s: float, expected_ns: int) -> None:
@@ -88,13 +135,17 @@ def check_time(current_time_s: float, expected_ns: int) -> None:
 
 
 def check_finite(name: str, value: float, unit: str) -> float:
-    return finite_number(value, name, InputError, unit)
+    """``value`` as a float when it is finite; InputError naming it, its unit and the range."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise InputError(f"{name} = {value!r} {unit} is out of range: allowed a finite number "
+                         "(NaN and +/-inf are refused)")
+    return float(value)
 
 
 def check_gain(name: str, value: float, unit: str) -> float:
     v = check_finite(name, value, unit)
     if v < 0.0:
-        raise InputError(f"{name} = {value!r} {unit} is out of range: allowed 0 <= x")
+        raise InputError(f"{name} = {value!r} {unit} is out of range: allowed 0 <= x (finite)")
     return v
 
 
@@ -135,13 +186,15 @@ class ThrusterConfig:
                start_time_s: float, initial_azimuth_rad: float, optimize: bool,
                external_outer_loop: bool) -> ThrusterConfig:
         """Validate the FMU-only parameters (the physical ones are validated by the schema)."""
+        check_period(inner_period_s, "inner_period_s")
         if external_outer_loop:
             # the outer period is the other FMU's business; only T_in has to be valid
             clock = Clock.from_seconds(inner_period_s=inner_period_s,
                                        outer_period_s=inner_period_s)
         else:
             clock = Clock.from_seconds(inner_period_s=inner_period_s,
-                                       outer_period_s=outer_period_s)
+                                       outer_period_s=check_period(outer_period_s,
+                                                                   "outer_period_s"))
         return cls(params, clock, time_to_ns(start_time_s, name="start time"),
                    check_finite("initial_azimuth_rad", initial_azimuth_rad, "rad"),
                    bool(optimize), bool(external_outer_loop))
@@ -204,20 +257,16 @@ class ThrusterCore:
         return thruster_outputs(self.state, self.config.params, self.healthy_motors)
 
     def check_inputs(self, u: ThrusterInputs) -> ThrusterInputs:
-        p = self.config.params
-        healthy = check_healthy(u.healthy_motors, p)
-        load = check_finite("load_torque_Nm", u.load_torque_Nm, "N*m")
-        if self.config.external_outer_loop:
-            return u._replace(
-                healthy_motors=healthy, load_torque_Nm=load,
-                motor_angle_target_rad=check_finite("motor_angle_target_rad",
-                                                    u.motor_angle_target_rad, "rad"),
-                kp_rad_per_rad=check_gain("kp_rad_per_rad", u.kp_rad_per_rad, "rad/rad"),
-                kd_rad_s_per_rad=check_gain("kd_rad_s_per_rad", u.kd_rad_s_per_rad,
-                                            "rad*s/rad"))
-        return u._replace(healthy_motors=healthy, load_torque_Nm=load,
-                          azimuth_setpoint_rad=check_finite("azimuth_setpoint_rad",
-                                                            u.azimuth_setpoint_rad, "rad"))
+        """Every input, whether this mode uses it or not: a NaN is a host's error either way."""
+        return ThrusterInputs(
+            azimuth_setpoint_rad=check_finite("azimuth_setpoint_rad", u.azimuth_setpoint_rad,
+                                              "rad"),
+            load_torque_Nm=check_finite("load_torque_Nm", u.load_torque_Nm, "N*m"),
+            healthy_motors=check_healthy(u.healthy_motors, self.config.params),
+            motor_angle_target_rad=check_finite("motor_angle_target_rad",
+                                                u.motor_angle_target_rad, "rad"),
+            kp_rad_per_rad=check_gain("kp_rad_per_rad", u.kp_rad_per_rad, "rad/rad"),
+            kd_rad_s_per_rad=check_gain("kd_rad_s_per_rad", u.kd_rad_s_per_rad, "rad*s/rad"))
 
     def step(self, current_time_s: float, step_s: float, inputs: ThrusterInputs) -> None:
         """Advance over one communication step; raises (state unchanged) if it is refused."""
@@ -225,7 +274,9 @@ class ThrusterCore:
             raise DivergenceError(self.diverged)
         cfg = self.config
         clock, p = cfg.clock, cfg.params
-        n = whole_steps(step_s, clock.inner_period_ns, period_name="inner period")
+        n = whole_steps(step_s, clock.inner_period_ns, period_name="inner period",
+                        max_periods=MAX_PERIODS_PER_STEP)
+        check_end_time(self.time_ns, step_s, self.time_ns + n * clock.inner_period_ns)
         check_time(current_time_s, self.time_ns)
         u = self.check_inputs(inputs)
         if cfg.external_outer_loop:
@@ -254,9 +305,18 @@ class ThrusterCore:
 
 def controller_command(p: SlewingParams, optimize: bool, setpoint_rad: float,
                        motor_angle_rad: float) -> OuterCommand:
-    """Eqs. (13), (10), (14), (12) for the controller's inputs at a communication point."""
-    return outer_update(check_finite("azimuth_setpoint_rad", setpoint_rad, "rad"),
-                        check_finite("motor_angle_rad", motor_angle_rad, "rad"), optimize, p)
+    """Eqs. (13), (10), (14), (12) for the controller's inputs at a communication point.
+
+    Raises InputError for a non-finite input, and for finite inputs so large that the command
+    is not finite (|theta_M| near 1e308 rad)."""
+    c = outer_update(check_finite("azimuth_setpoint_rad", setpoint_rad, "rad"),
+                     check_finite("motor_angle_rad", motor_angle_rad, "rad"), optimize, p)
+    if not all(math.isfinite(v) for v in (c.motor_angle_target_rad, c.delta_beta_rad,
+                                          c.gains.kp_rad_per_rad, c.gains.kd_rad_s_per_rad)):
+        raise InputError(f"motor_angle_rad = {motor_angle_rad!r} rad with azimuth_setpoint_rad "
+                         f"= {setpoint_rad!r} rad gives a non-finite command: allowed inputs "
+                         "whose motor-angle target is a finite number")
+    return c
 
 
 @dataclass(slots=True)
@@ -272,13 +332,26 @@ class ControllerCore:
     @classmethod
     def create(cls, params: SlewingParams, *, outer_period_s: float, start_time_s: float,
                optimize: bool) -> ControllerCore:
-        return cls(params, seconds_to_ns(outer_period_s, name="outer_period_s"),
+        return cls(params, seconds_to_ns(check_period(outer_period_s, "outer_period_s"),
+                                         name="outer_period_s"),
                    time_to_ns(start_time_s, name="start time"), bool(optimize))
 
     def command(self, setpoint_rad: float, motor_angle_rad: float) -> OuterCommand:
         return controller_command(self.params, self.optimize, setpoint_rad, motor_angle_rad)
 
-    def step(self, current_time_s: float, step_s: float) -> None:
-        n = whole_steps(step_s, self.outer_period_ns, period_name="outer period")
-        check_time(current_time_s, self.start_ns + self.tick * self.outer_period_ns)
+    @property
+    def time_ns(self) -> int:
+        return self.start_ns + self.tick * self.outer_period_ns
+
+    def step(self, current_time_s: float, step_s: float, setpoint_rad: float,
+             motor_angle_rad: float) -> OuterCommand:
+        """One communication step; raises (nothing changed) if the step or an input is refused.
+
+        Returns the command for the inputs (the outputs over the step)."""
+        n = whole_steps(step_s, self.outer_period_ns, period_name="outer period",
+                        max_periods=MAX_PERIODS_PER_STEP)
+        check_end_time(self.time_ns, step_s, self.time_ns + n * self.outer_period_ns)
+        check_time(current_time_s, self.time_ns)
+        c = self.command(setpoint_rad, motor_angle_rad)
         self.tick += n
+        return c

@@ -6,23 +6,33 @@ functions; the variables come from :mod:`azimuthsim.fmu.variables`.
 
 pythonfmu 0.7 turns a Python exception in any FMI call into fmi2Fatal and frees the Python
 object while the host still holds the instance, so a later call by the host would touch freed
-memory. Nothing here ever raises into pythonfmu: every entry point catches, logs the message
-with status error (which the host's logger receives) and refuses the way FMI allows from
-Python, i.e. ``do_step`` returns False, which the host sees as fmi2Discard (pythonfmu has no
-path from Python to fmi2Error; docs/fmu.md, "Errors", and the probe test in tests/test_fmu.py
-show it). Bad parameter values
-are found when the FMU leaves initialization mode (they may be set in any order, and one check
-spans two fields); the FMU then logs the message of
-:class:`~azimuthsim.errors.ParameterError` (field, unit, allowed range) and refuses every step.
+memory; it ignores what a Python method returns, except ``do_step``'s truth value (false:
+fmi2Discard). So a Python slave can answer fmi2OK, fmi2Discard (from ``fmi2DoStep`` only) or
+fmi2Fatal, never fmi2Error (docs/fmu.md, "Errors"; the probe test in tests/test_fmu.py pins
+it). Nothing here ever raises into pythonfmu: every entry point catches and logs.
+
+Each instance keeps the FMI 2.0 co-simulation state machine (instantiated, initialization
+mode, stepping, terminated) and an *error state* that stands in for fmi2Error: a call the
+standard forbids (a fixed parameter set after initialization, an output set, a call out of
+order), parameters refused when initialization mode ends, a run that diverged or an internal
+error put the instance there; the call is ignored, its message is logged with status error, and
+from then on every ``fmi2DoStep`` is refused (fmi2Discard, with the reason) and every set is
+ignored. After ``fmi2Terminate`` everything but a get is ignored and logged (``fmi2DoStep``:
+fmi2Discard). The getters answer in every state, with the last good values. A refusal of one
+step (a step that is no whole multiple of the period, beyond the maximum or the int64
+nanosecond clock, not at the FMU's time, or a non-finite or out-of-range input) changes
+nothing and is not sticky: the host may retry. docs/fmu.md, "Errors", has the table.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import traceback
 from collections.abc import Callable
 from dataclasses import fields
+from enum import Enum
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -39,19 +49,21 @@ from pythonfmu.enums import Fmi2Status
 
 import azimuthsim
 from azimuthsim.cosim.scheduler import StepScenario
-from azimuthsim.errors import AzimuthsimError
+from azimuthsim.errors import AzimuthsimError, DivergenceError
 from azimuthsim.fmu.core import (
     ControllerCore,
     ThrusterConfig,
     ThrusterCore,
     ThrusterInputs,
     ThrusterOutputs,
+    check_finite,
     controller_command,
     initial_state,
     thruster_outputs,
 )
 from azimuthsim.fmu.variables import CONTROLLER_VARIABLES, THRUSTER_VARIABLES, FmuVariable
 from azimuthsim.params import SlewingParams, load_params, params_from_dict, params_to_dict
+from azimuthsim.slewing.slewing_system import OuterCommand
 
 PARAMS_FILE = "azimuthsim_params.toml"
 BUILD_INFO_FILE = "azimuthsim_fmu.json"
@@ -78,8 +90,17 @@ def keep_module_globals(namespace: dict[str, Any]) -> None:
     _ENTRY_GLOBALS.append(namespace)
 
 
+class Phase(Enum):
+    """Where an instance is in FMI 2.0's co-simulation state machine (the error state aside)."""
+
+    INSTANTIATED = "instantiated"
+    INITIALIZATION = "initialization mode"
+    STEPPING = "stepping"  # after fmi2ExitInitializationMode
+    TERMINATED = "terminated"
+
+
 class _Slave(Fmi2Slave):  # type: ignore[misc]  # pythonfmu is untyped
-    """Variables, parameter bookkeeping and the never-raise wrapper shared by both FMUs."""
+    """Variables, the state machine and the never-raise wrapper shared by both FMUs."""
 
     VARIABLES: ClassVar[tuple[FmuVariable, ...]] = ()
     author = "azimuthsim"
@@ -94,12 +115,13 @@ class _Slave(Fmi2Slave):  # type: ignore[misc]  # pythonfmu is untyped
         self._values: dict[str, Value] = dict(self.defaults(built))
         self._generation = 0  # bumped by every parameter change (invalidates _pending)
         self._pending: tuple[int, SlewingParams | str] | None = None
-        self._initialized = False
-        self._refused: str | None = None  # sticky: the parameters were refused
+        self.phase = Phase.INSTANTIATED
+        self.error: str | None = None  # the error state (sticky), with its first reason
         self._start_time_s = 0.0
         for v in self.VARIABLES:
             self.register_variable(self._scalar(v), nested=False)
         self._check_build_version(resources)
+        self.parameters_changed()
 
     # -- to be provided by the FMUs
     def defaults(self, p: SlewingParams) -> dict[str, Value]:
@@ -114,6 +136,12 @@ class _Slave(Fmi2Slave):  # type: ignore[misc]  # pythonfmu is untyped
     def advance(self, current_time_s: float, step_size_s: float) -> None:
         raise NotImplementedError
 
+    def parameters_changed(self) -> None:
+        """A parameter was set before initialization ended: update the outputs if it is valid."""
+
+    def input_changed(self, name: str) -> None:
+        """An input was set (and stored)."""
+
     # -- variables
     def _scalar(self, v: FmuVariable) -> Any:
         cls = {"real": Real, "integer": Integer, "boolean": Boolean}[v.kind]
@@ -126,7 +154,8 @@ class _Slave(Fmi2Slave):  # type: ignore[misc]  # pythonfmu is untyped
         setter: Callable[[Any], None]
         if v.causality == "output":
             getter = self._guard(lambda: self.output(v.name), default=math.nan)
-            setter = self._guard(lambda _value: self._log(f"{v.name} is an output; not set"))
+            setter = self._guard(lambda value: self.forbidden(
+                f"{v.name} is an output: a host may not set it ({value!r} ignored)"))
         elif v.is_schema_parameter:
             section, field = v.section_field
             getter = self._guard(lambda: self._params[section][field], default=math.nan)
@@ -137,21 +166,39 @@ class _Slave(Fmi2Slave):  # type: ignore[misc]  # pythonfmu is untyped
             setter = self._guard(lambda value: self._set_parameter(v.name, value, None))
         else:
             getter = self._guard(lambda: self._values[v.name], default=math.nan)
-            setter = self._guard(lambda value: self._values.__setitem__(v.name, value))
+            setter = self._guard(lambda value: self._set_input(v.name, value))
         return cls(v.name, causality=getattr(Fmi2Causality, v.causality),
                    variability=variability, description=v.description, getter=getter,
                    setter=setter)
 
+    def _may_set(self, name: str, value: Value) -> bool:
+        if self.phase is Phase.TERMINATED:
+            self._after_terminate(f"setting {name} ({value!r} ignored)")
+            return False
+        if self.error is not None:
+            self._log(f"{name} not set ({value!r} ignored): the instance is in the error state "
+                      f"({self.error})")
+            return False
+        return True
+
     def _set_parameter(self, name: str, value: Value, key: tuple[str, str] | None) -> None:
-        if self._initialized:
-            self._log(f"{name} is a fixed parameter: set it before initialization ends; "
-                      f"{value!r} ignored")
+        if self.phase is Phase.STEPPING:
+            self.forbidden(f"{name} is a fixed parameter: it can be set only before "
+                           f"fmi2ExitInitializationMode ({value!r} ignored)")
+            return
+        if not self._may_set(name, value):
             return
         if key is None:
             self._values[name] = value
         else:
             self._params[key[0]][key[1]] = value
         self._generation += 1
+        self.parameters_changed()
+
+    def _set_input(self, name: str, value: Value) -> None:
+        if self._may_set(name, value):
+            self._values[name] = value
+            self.input_changed(name)
 
     def pending_params(self) -> SlewingParams | str:
         """The parameter set as set so far, validated, or the reason it is refused."""
@@ -163,41 +210,98 @@ class _Slave(Fmi2Slave):  # type: ignore[misc]  # pythonfmu is untyped
             self._pending = (self._generation, result)
         return self._pending[1]
 
-    # -- FMI calls
+    # -- the state machine
+    def forbidden(self, message: str) -> None:
+        """A call the FMI standard forbids (or that the FMU refuses as fmi2Error would): the
+        instance enters the error state (the first reason is kept) and the message is logged."""
+        if self.error is None:
+            self.error = message
+            self._log(f"{message}; the instance is now in the error state: every later "
+                      "fmi2DoStep is refused")
+        else:
+            self._log(f"{message} (the instance is in the error state already)")
+
+    def _after_terminate(self, call: str) -> None:
+        """Anything but a get after fmi2Terminate: ignored and logged (the instance can only be
+        read, reset or freed; no step can follow, so there is no error state to enter)."""
+        self._log(f"{call} is not allowed after fmi2Terminate (only gets, fmi2Reset and "
+                  "fmi2FreeInstance are); ignored")
+
+    def _expect(self, call: str, phase: Phase) -> bool:
+        """True when ``call`` comes in ``phase``; otherwise the error state."""
+        if self.phase is phase:
+            return True
+        if self.phase is Phase.TERMINATED:
+            self._after_terminate(call)
+        else:
+            self.forbidden(f"{call} is not allowed when the instance is {self.phase.value} "
+                           f"(only when it is {phase.value})")
+        return False
+
+    # -- FMI calls (pythonfmu passes the start time only)
     def setup_experiment(self, start_time: float, stop_time: float | None = None,
                          tolerance: float | None = None) -> None:
-        self._start_time_s = start_time
+        self._guard(self._setup_experiment)(start_time)
+
+    def _setup_experiment(self, start_time: float) -> None:
+        if self._expect("fmi2SetupExperiment", Phase.INSTANTIATED):
+            self._start_time_s = start_time
+
+    def enter_initialization_mode(self) -> None:
+        self._guard(self._enter_initialization)()
+
+    def _enter_initialization(self) -> None:
+        if self._expect("fmi2EnterInitializationMode", Phase.INSTANTIATED):
+            self.phase = Phase.INITIALIZATION
 
     def exit_initialization_mode(self) -> None:
         self._guard(self._exit_initialization)()
 
     def _exit_initialization(self) -> None:
-        self._initialized = True
+        if not self._expect("fmi2ExitInitializationMode", Phase.INITIALIZATION):
+            return
+        self.phase = Phase.STEPPING
+        if self.error is not None:
+            return
         p = self.pending_params()
         try:
             if isinstance(p, str):
                 raise AzimuthsimError(p)
             self.initialize(p)
         except AzimuthsimError as exc:
-            self._refused = str(exc)
-            self._log(f"parameters refused: {exc}")
+            self.forbidden(f"parameters refused: {exc}")
+        except Exception:  # a bug; never let it reach pythonfmu (see module doc)
+            self.forbidden(f"internal error: {traceback.format_exc()}")
+
+    def terminate(self) -> None:
+        self._guard(self._terminate)()
+
+    def _terminate(self) -> None:
+        if self.phase is Phase.TERMINATED:
+            self._after_terminate("fmi2Terminate")
+        self.phase = Phase.TERMINATED
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         try:
-            if self._refused is not None:
-                self._log(f"step refused, the parameters were refused: {self._refused}")
+            if self.phase is Phase.TERMINATED:
+                self._after_terminate(f"fmi2DoStep at t = {current_time!r} s")
                 return False
-            if not self._initialized:
-                self._log("step refused: initialization mode was not left")
+            if self.error is not None:
+                self._log(f"step at t = {current_time!r} s refused: the instance is in the error "
+                          f"state ({self.error})")
+                return False
+            if not self._expect("fmi2DoStep", Phase.STEPPING):
                 return False
             self.advance(current_time, step_size)
             return True
+        except DivergenceError as exc:  # the state is no longer physical: no step can follow
+            self.forbidden(f"step at t = {current_time!r} s refused: {exc}")
+            return False
         except AzimuthsimError as exc:
             self._log(f"step at t = {current_time!r} s refused: {exc}")
             return False
-        except Exception as exc:  # a bug; never let it reach pythonfmu (see module doc)
-            self._refused = f"internal error {exc!r}"
-            self._log(f"internal error: {traceback.format_exc()}")
+        except Exception:  # a bug; never let it reach pythonfmu (see module doc)
+            self.forbidden(f"internal error: {traceback.format_exc()}")
             return False
 
     # -- helpers
@@ -208,8 +312,8 @@ class _Slave(Fmi2Slave):  # type: ignore[misc]  # pythonfmu is untyped
         def call(*args: Any) -> Any:
             try:
                 return fn(*args)
-            except Exception as exc:  # see the module doc: log, never raise into pythonfmu
-                self._log(f"internal error: {exc!r}\n{traceback.format_exc()}")
+            except Exception:  # see the module doc: log, never raise into pythonfmu
+                self.forbidden(f"internal error: {traceback.format_exc()}")
                 return default
 
         return call
@@ -224,6 +328,9 @@ class _Slave(Fmi2Slave):  # type: ignore[misc]  # pythonfmu is untyped
                       f"{azimuthsim.__version__}", Fmi2Status.warning)
 
 
+_NO_THRUSTER_OUTPUTS = ThrusterOutputs(*([math.nan] * len(ThrusterOutputs._fields)))
+
+
 class AzimuthThruster(_Slave):
     """One hydraulic azimuth thruster (FS-3510 slewing system): the inner loop at T_in."""
 
@@ -235,7 +342,9 @@ class AzimuthThruster(_Slave):
 
     def __init__(self, **kwargs: Any) -> None:
         self._core: ThrusterCore | None = None
-        self._cache: ThrusterOutputs | None = None
+        self._cache: ThrusterOutputs | None = None  # the core's outputs, until it steps
+        # the outputs before initialization: the plant at rest for the last parameters accepted
+        self._at_rest = _NO_THRUSTER_OUTPUTS
         super().__init__(**kwargs)
 
     def defaults(self, p: SlewingParams) -> dict[str, Value]:
@@ -248,6 +357,17 @@ class AzimuthThruster(_Slave):
             "motor_angle_target_rad": 0.0, "kp_rad_per_rad": 0.0, "kd_rad_s_per_rad": 0.0,
         }
 
+    def parameters_changed(self) -> None:
+        p = self.pending_params()
+        if isinstance(p, str):
+            return  # refused (so far): the outputs stay those of the last accepted values
+        try:
+            azimuth = check_finite("initial_azimuth_rad", self._values["initial_azimuth_rad"],
+                                   "rad")
+        except AzimuthsimError:
+            return
+        self._at_rest = thruster_outputs(initial_state(p, azimuth), p, p.motor.motors_installed)
+
     def initialize(self, p: SlewingParams) -> None:
         v = self._values
         config = ThrusterConfig.create(
@@ -259,26 +379,23 @@ class AzimuthThruster(_Slave):
         self._cache = None
 
     def advance(self, current_time_s: float, step_size_s: float) -> None:
-        if self._core is None:
+        if self._core is None:  # pragma: no cover - the state machine steps only after init
             raise AzimuthsimError("the FMU was not initialized")
         v = self._values
         u = ThrusterInputs(v["azimuth_setpoint_rad"], v["load_torque_Nm"],
                            v["healthy_motors"],  # type: ignore[arg-type]
                            v["motor_angle_target_rad"], v["kp_rad_per_rad"],
                            v["kd_rad_s_per_rad"])
-        self._core.step(current_time_s, step_size_s, u)
+        self._core.step(current_time_s, step_size_s, u)  # raises with the state unchanged
         self._cache = None
 
     def output(self, name: str) -> float:
+        """The state at the last accepted communication point (before initialization: the
+        plant at rest for the parameters as set, or the last accepted ones while refused)."""
+        if self._core is None:
+            return float(getattr(self._at_rest, name))
         if self._cache is None:
-            if self._core is not None:
-                self._cache = self._core.outputs()
-            else:  # initialization mode: the plant at rest at the initial azimuth
-                p = self.pending_params()
-                if isinstance(p, str):
-                    return math.nan
-                x0 = initial_state(p, float(self._values["initial_azimuth_rad"]))
-                return float(getattr(thruster_outputs(x0, p, p.motor.motors_installed), name))
+            self._cache = self._core.outputs()
         return float(getattr(self._cache, name))
 
 
@@ -293,6 +410,8 @@ class AzimuthController(_Slave):
 
     def __init__(self, **kwargs: Any) -> None:
         self._core: ControllerCore | None = None
+        # the outputs: the command for the last inputs (and parameters) accepted
+        self._command: OuterCommand | None = None
         super().__init__(**kwargs)
 
     def defaults(self, p: SlewingParams) -> dict[str, Value]:
@@ -301,31 +420,49 @@ class AzimuthController(_Slave):
                 "azimuth_setpoint_rad": d["initial_azimuth_rad"],
                 "motor_angle_rad": p.motor.gear_ratio * d["initial_azimuth_rad"]}
 
+    def _update_command(self) -> None:
+        """The command for the inputs and parameters as set now; raises InputError (and keeps
+        the last command) if an input is refused; keeps it silently while parameters are."""
+        if self._core is not None:
+            p, optimize = self._core.params, self._core.optimize
+        else:  # before initialization ends: the parameters as set so far
+            pending = self.pending_params()
+            if isinstance(pending, str):
+                return
+            p, optimize = pending, bool(self._values["optimize"])
+        self._command = controller_command(p, optimize, self._values["azimuth_setpoint_rad"],
+                                           self._values["motor_angle_rad"])
+
+    def parameters_changed(self) -> None:
+        with contextlib.suppress(AzimuthsimError):  # logged when the input was set
+            self._update_command()
+
+    def input_changed(self, name: str) -> None:
+        try:
+            self._update_command()
+        except AzimuthsimError as exc:
+            self._log(f"{exc}; the outputs keep their last values and the next step is refused")
+
     def initialize(self, p: SlewingParams) -> None:
         v = self._values
         self._core = ControllerCore.create(p, outer_period_s=float(v["outer_period_s"]),
                                            start_time_s=self._start_time_s,
                                            optimize=bool(v["optimize"]))
+        with contextlib.suppress(AzimuthsimError):  # an input refused: the next step says so
+            self._update_command()
 
     def advance(self, current_time_s: float, step_size_s: float) -> None:
-        if self._core is None:
+        if self._core is None:  # pragma: no cover - the state machine steps only after init
             raise AzimuthsimError("the FMU was not initialized")
-        self._core.step(current_time_s, step_size_s)
+        self._command = self._core.step(current_time_s, step_size_s,
+                                        self._values["azimuth_setpoint_rad"],
+                                        self._values["motor_angle_rad"])
 
     def output(self, name: str) -> float:
-        """The command for the inputs as set now (sampled at each communication point)."""
-        if self._core is not None:
-            p, optimize = self._core.params, self._core.optimize
-        else:  # initialization mode: the parameters as set so far
-            pending = self.pending_params()
-            if isinstance(pending, str):
-                return math.nan
-            p, optimize = pending, bool(self._values["optimize"])
-        try:
-            c = controller_command(p, optimize, self._values["azimuth_setpoint_rad"],
-                                   self._values["motor_angle_rad"])
-        except AzimuthsimError as exc:
-            self._log(str(exc))
+        """The command for the inputs as set now (sampled at each communication point); the
+        last one accepted while an input or the parameters are refused."""
+        c = self._command
+        if c is None:  # pragma: no cover - the built parameter set always gives one
             return math.nan
         return {"motor_angle_target_rad": c.motor_angle_target_rad,
                 "kp_rad_per_rad": c.gains.kp_rad_per_rad,

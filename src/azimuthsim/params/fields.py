@@ -28,7 +28,7 @@ from dataclasses import MISSING, Field, field, fields
 from typing import Any, NamedTuple
 
 from azimuthsim.errors import ParameterError
-from azimuthsim.units import RAD_PER_DEG
+from azimuthsim.units import MAX_ANGLE_RAD, RAD_PER_DEG
 
 INF = math.inf
 
@@ -65,6 +65,13 @@ def quantity(unit: str, doc: str, low: float = -INF, high: float = INF, *,
              edge: Edge | None = None) -> Any:
     """A finite real number in ``unit`` within (low, high) (each end open or closed)."""
     return _field("number", unit, doc, (low, high, low_open, high_open), default, edge=edge)
+
+
+def angle(doc: str, key: str, *, default: Any = MISSING) -> Any:
+    """A direction or rotation in rad, given in degrees under ``key`` in files, within the
+    documented sane range |x| <= units.MAX_ANGLE_DEG (refused beyond, never wrapped)."""
+    return quantity("rad", doc, -MAX_ANGLE_RAD, MAX_ANGLE_RAD, low_open=False, default=default,
+                    edge=degrees(key))
 
 
 def integer(unit: str, doc: str, low: float = -INF, high: float = INF, *,

@@ -1,34 +1,76 @@
-"""Outputs of ``azimuthsim dp`` and ``azimuthsim dp-compare``, written atomically.
+"""Outputs of ``azimuthsim dp`` and ``azimuthsim dp-compare``.
 
 timeseries.parquet holds one row per vessel tick (10 Hz by default) with edge units in the
-column names (angles in deg, pressures in MPa, thrust in kN, forces in kN, moments in kN*m);
-metrics.json the metrics of azimuthsim.dp.metrics; PNG plots. Everything is computed before the
-first file is written.
+column names (angles in deg, pressures in MPa, thrust in kN, forces in kN, moments in kN*m),
+written while the run goes on, one row group per dp.simulator.CHUNK_ROWS rows
+(:class:`ParquetSink`); metrics.json the metrics of azimuthsim.dp.metrics, accumulated on the
+fly; PNG plots drawn from a decimated copy of the series (at most :data:`PLOT_ROWS` rows).
+Every output records what made it (:func:`run_metadata`: seed, parameter sets, version): in
+the parquet file's key-value metadata, in metrics.json, in the comment lines of a CSV. The
+commands write into a staged folder (io.staged_folder): all or nothing.
 """
 
 from __future__ import annotations
 
-import io as _io
+import json
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import replace
 from pathlib import Path
+from types import TracebackType
 from typing import Any
 
 import numpy as np
 
 from azimuthsim import __version__, io, units
-from azimuthsim.dp.metrics import dp_metrics
+from azimuthsim.dp.metrics import MetricsAccumulator, dp_metrics
 from azimuthsim.dp.scenario import DPScenario
-from azimuthsim.dp.simulator import DPRun, simulate_dp
+from azimuthsim.dp.simulator import DPRun, RowSink, run_options, simulate_dp
+from azimuthsim.errors import OutputError
 
 COMPARE_CONFIGS = (("ideal", "pinv"), ("hydraulic", "pinv"), ("hydraulic", "qp"),
                    ("hydraulic", "qp-slew"))
 
+PLOT_ROWS = 36_001
+"""At most this many rows are drawn (an hour at 10 Hz, t = 0 included): a longer run's figures
+show every m-th row."""
 
-def edge_columns(run: DPRun) -> dict[str, np.ndarray]:
+
+def slewing_sets(sc: DPScenario, slewing_params: str | None) -> dict[str, str]:
+    """The slewing parameter set of each azimuth (the override or the layout's)."""
+    return {s.name: slewing_params or s.slewing_params for s in sc.thrusters
+            if s.kind == "azimuth"}
+
+
+def run_metadata(sc: DPScenario, *, seed: int, duration_s: float,
+                 configurations: Sequence[tuple[str, str]],
+                 slewing_params: str | None = None,
+                 engine: str | None = None) -> dict[str, Any]:
+    """What made a run's outputs: version, scenario, seed, duration, metrics start, the
+    configurations (thrusters, allocator) and the slewing set of each azimuth."""
+    meta: dict[str, Any] = {
+        "azimuthsim": __version__, "scenario": sc.name, "seed": seed,
+        "duration_s": float(duration_s), "metrics_start_s": float(sc.metrics_start_s),
+    }
+    if len(configurations) == 1:
+        meta["thrusters"], meta["allocator"] = configurations[0]
+    else:
+        meta["configurations"] = [f"{m}/{a}" for m, a in configurations]
+    meta["slewing_params"] = slewing_sets(sc, slewing_params)
+    if engine is not None:
+        meta["engine"] = engine
+    return meta
+
+
+def _meta_text(meta: Mapping[str, Any]) -> dict[str, str]:
+    return {k: (v if isinstance(v, str) else json.dumps(v, sort_keys=True))
+            for k, v in meta.items()}
+
+
+def edge_block(columns: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     """SI columns -> edge units, renaming the unit suffix."""
     out: dict[str, np.ndarray] = {}
-    for name, v in run.columns.items():
+    for name, v in columns.items():
         if name.endswith("_rad_per_s"):
             out[name[: -len("_rad_per_s")] + "_deg_per_s"] = units.rad_to_deg(v)
         elif name.endswith("_rad"):
@@ -50,14 +92,91 @@ def edge_columns(run: DPRun) -> dict[str, np.ndarray]:
     return out
 
 
-def parquet_bytes(run: DPRun) -> bytes:
+def edge_columns(run: DPRun) -> dict[str, np.ndarray]:
+    """A run's SI columns in edge units (:func:`edge_block`)."""
+    return edge_block(run.columns)
+
+
+class ParquetSink:
+    """A row sink writing timeseries.parquet as the run goes: one row group per block, edge
+    units, ``meta`` in the file's key-value metadata. A context manager (closes the file)."""
+
+    def __init__(self, path: Path, meta: Mapping[str, Any]) -> None:
+        self.path = Path(path)
+        self._meta = {k.encode(): v.encode() for k, v in _meta_text(meta).items()}
+        self._columns: list[str] = []
+        self._writer: Any = None
+
+    def begin(self, columns: Sequence[str], n_rows: int) -> None:
+        del n_rows
+        self._columns = list(columns)
+
+    def write_rows(self, rows: np.ndarray) -> None:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        table = pa.table(edge_block({c: rows[:, j] for j, c in enumerate(self._columns)}))
+        if self._writer is None:
+            schema = table.schema.with_metadata(self._meta)
+            try:
+                self._writer = pq.ParquetWriter(self.path, schema, compression="zstd")
+            except OSError as exc:
+                raise OutputError(f"cannot write {self.path}: {exc}") from None
+        try:
+            self._writer.write_table(table.replace_schema_metadata(self._meta))
+        except OSError as exc:
+            raise OutputError(f"cannot write {self.path}: {exc}") from None
+
+    def close(self) -> None:
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+
+    def __enter__(self) -> ParquetSink:
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
+
+
+class DecimatedSink:
+    """A row sink keeping every m-th row (m the smallest that keeps at most ``max_rows``): the
+    series the figures are drawn from."""
+
+    def __init__(self, max_rows: int = PLOT_ROWS) -> None:
+        self._max = max_rows
+        self._step = 1
+        self._seen = 0
+        self._names: list[str] = []
+        self._kept: list[np.ndarray] = []
+
+    def begin(self, columns: Sequence[str], n_rows: int) -> None:
+        self._names = list(columns)
+        self._step = max(1, math.ceil(n_rows / self._max))
+
+    def write_rows(self, rows: np.ndarray) -> None:
+        first = -self._seen % self._step  # the block's first row at a multiple of the step
+        self._kept.append(np.array(rows[first::self._step]))
+        self._seen += rows.shape[0]
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """The kept rows, one contiguous array per column."""
+        return {c: np.concatenate([b[:, j] for b in self._kept]) if self._kept else np.zeros(0)
+                for j, c in enumerate(self._names)}
+
+
+def parquet_bytes(run: DPRun, meta: Mapping[str, Any] | None = None) -> bytes:
+    """An in-memory run's timeseries.parquet, as :class:`ParquetSink` writes it."""
+    import io as _io
+
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     table = pa.table(edge_columns(run))
-    meta = {b"azimuthsim": __version__.encode(), b"scenario": run.scenario.name.encode(),
-            b"thrusters": run.thrusters_mode.encode(), b"allocator": run.allocator.encode()}
-    table = table.replace_schema_metadata(meta)
+    text = _meta_text(meta or {"azimuthsim": __version__, "scenario": run.scenario.name,
+                               "thrusters": run.thrusters_mode, "allocator": run.allocator})
+    table = table.replace_schema_metadata({k.encode(): v.encode() for k, v in text.items()})
     buf = _io.BytesIO()
     pq.write_table(table, buf, compression="zstd")
     return buf.getvalue()
@@ -67,20 +186,60 @@ def _finite_json(d: dict[str, float]) -> dict[str, float | str]:
     return {k: (v if math.isfinite(v) else str(v)) for k, v in d.items()}
 
 
-def run_outputs(run: DPRun, out_dir: Path, seed: int) -> list[Path]:
+def _write_metrics_and_figures(run: DPRun, metrics: dict[str, float], out_dir: Path,
+                               meta: Mapping[str, Any]) -> list[Path]:
     from azimuthsim.plots.dp_figures import render_dp_figures
 
-    metrics = dp_metrics(run)
     images = render_dp_figures(run)
-    data = parquet_bytes(run)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    files = [io.write_bytes(out_dir / "timeseries.parquet", data)]
-    files.append(io.write_json(out_dir / "metrics.json", {
-        "azimuthsim": __version__, "scenario": run.scenario.name, "seed": seed,
-        "thrusters": run.thrusters_mode, "allocator": run.allocator,
-        "metrics": _finite_json(metrics)}))
+    files = [io.write_json(out_dir / "metrics.json", {**meta, "metrics": _finite_json(metrics)})]
     files += [io.write_bytes(out_dir / n, b) for n, b in images.items()]
     return files
+
+
+def stream_run(sc: DPScenario, out_dir: Path, *, thrusters: str = "hydraulic",
+               allocator: str = "qp-slew", duration_s: float | None = None,
+               seed: int | None = None, engine: str = "compiled",
+               slewing_params: str | None = None,
+               progress: Callable[[float], None] | None = None,
+               ) -> tuple[list[Path], dict[str, float]]:
+    """Run a scenario writing its outputs into ``out_dir`` as it goes (timeseries.parquet by
+    row groups, then metrics.json and the figures): the memory stays flat however long the run.
+    The options and the metrics start are checked before the simulation starts. Returns the
+    files written and the metrics."""
+    duration, rng_seed = run_options(sc, thrusters, allocator, engine, duration_s, seed)
+    meta = run_metadata(sc, seed=rng_seed, duration_s=duration,
+                        configurations=[(thrusters, allocator)],
+                        slewing_params=slewing_params, engine=engine)
+    acc = MetricsAccumulator(sc, end_s=duration)
+    plot = DecimatedSink()
+    path = Path(out_dir) / "timeseries.parquet"
+    with ParquetSink(path, meta) as table:
+        sinks: list[RowSink] = [table, acc, plot]
+        run = simulate_dp(sc, thrusters=thrusters, allocator=allocator, duration_s=duration,
+                          seed=rng_seed, engine=engine, slewing_params=slewing_params,
+                          progress=progress, sinks=sinks)
+    metrics = acc.result()
+    files = [path, *_write_metrics_and_figures(replace(run, columns=plot.columns()), metrics,
+                                               Path(out_dir), meta)]
+    return files, metrics
+
+
+def run_outputs(run: DPRun, out_dir: Path, seed: int,
+                slewing_params: str | None = None) -> list[Path]:
+    """The outputs of an in-memory run (the same files as :func:`stream_run`)."""
+    t = run.columns["time_s"]
+    meta = run_metadata(run.scenario, seed=seed, duration_s=float(t[-1]),
+                        configurations=[(run.thrusters_mode, run.allocator)],
+                        slewing_params=slewing_params)
+    metrics = dp_metrics(run)
+    data = parquet_bytes(run, meta)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    plot = DecimatedSink()
+    plot.begin(list(run.columns), t.size)
+    plot.write_rows(np.column_stack(list(run.columns.values())))
+    files = [io.write_bytes(out_dir / "timeseries.parquet", data)]
+    return files + _write_metrics_and_figures(replace(run, columns=plot.columns()), metrics,
+                                              out_dir, meta)
 
 
 def compare_runs(sc: DPScenario, *, duration_s: float | None, seed: int | None,
@@ -104,10 +263,14 @@ COMPARE_METRICS = ("rms_position_error_m", "max_position_error_m", "max_heading_
                    "rms_allocation_shortfall_force_kN")
 
 
-def comparison_outputs(runs: Sequence[DPRun], out_dir: Path) -> tuple[list[Path], str]:
+def comparison_outputs(runs: Sequence[DPRun], out_dir: Path,
+                       meta: Mapping[str, Any] | None = None) -> tuple[list[Path], str]:
+    """comparison.csv (``meta`` in its ``# `` comment lines first), comparison.md (``meta`` in
+    a line), comparison.png."""
     from azimuthsim.plots.dp_figures import render_comparison
 
     rows = [dp_metrics(r) for r in runs]
+    made = [f"{k}: {v}" for k, v in _meta_text(meta or {"azimuthsim": __version__}).items()]
     labels = [f"{r.thrusters_mode}/{r.allocator}" for r in runs]
     png = render_comparison(runs, rows)
     cols: dict[str, Any] = {"configuration": labels}
@@ -116,12 +279,13 @@ def comparison_outputs(runs: Sequence[DPRun], out_dir: Path) -> tuple[list[Path]
     summary = comparison_summary(labels, rows)
     md = (f"# DP comparison: {runs[0].scenario.name}\n\n{runs[0].scenario.description}\n\n"
           f"azimuthsim {__version__}; duration {rows[0]['duration_s']:g} s.\n\n"
+          + "".join(f"- {line}\n" for line in made) + "\n"
           + io.markdown_table(["configuration", *COMPARE_METRICS],
                               [[lb, *[row[k] for k in COMPARE_METRICS]]
                                for lb, row in zip(labels, rows, strict=True)])
           + "\n" + summary + "\n")
     out_dir.mkdir(parents=True, exist_ok=True)
-    files = [io.write_csv(out_dir / "comparison.csv", cols),
+    files = [io.write_csv(out_dir / "comparison.csv", cols, comments=made),
              io.write_text(out_dir / "comparison.md", md),
              io.write_bytes(out_dir / "comparison.png", png)]
     return files, md

@@ -59,9 +59,12 @@ def comparison_markdown(p: SlewingParams, rows: list[ComparisonRow], passed: boo
 
 
 def paper_report(
-    p: SlewingParams, out_dir: Path, progress: Callable[[str], None] | None = None
+    p: SlewingParams, out_dir: Path, progress: Callable[[str], None] | None = None,
+    shown_as: Path | None = None,
 ) -> PaperReport:
-    """Run all paper scenarios, compare, and write figures, time series and tables."""
+    """Run all paper scenarios, compare, and write figures, time series and tables into
+    ``out_dir``; the summary names the folder ``shown_as`` (the CLI writes into a staged
+    folder that becomes ``shown_as``, io.staged_folder)."""
     from azimuthsim.plots.paper_figures import write_paper_figures
 
     runs = run_paper_scenarios(p, progress=progress)
@@ -84,7 +87,7 @@ def paper_report(
     n_targets = sum(r.passed is not None for r in rows)
     n_pass = sum(bool(r.passed) for r in rows)
     text = (f"{p.name}: {n_pass}/{n_targets} fidelity targets met; wrote {len(files)} files to "
-            f"{out_dir} (paper_comparison.md, fig5a-j.png, fig6.png, timeseries/)")
+            f"{shown_as or out_dir} (paper_comparison.md, fig5a-j.png, fig6.png, timeseries/)")
     missed = [r.metric for r in rows if r.passed is False]
     if missed:
         text += "\nmissed: " + "; ".join(missed)

@@ -70,6 +70,15 @@ def swash_limit(p: SlewingParams, healthy_motors: int) -> float:
                                p.controller.motor_speed_limit_rad_per_s)
 
 
+def holding_torque_Nm(p: SlewingParams, healthy_motors: int) -> float:
+    """The largest load torque at the motor shaft the healthy motors can hold: the highest
+    pressure the circuit reaches (the cut-off setting plus its override band, where the relief
+    valves open) times their displacement (eq. 5, T = p D_M). A larger |T_L| back-drives the
+    thruster whatever the controller does; friction (eq. 6) only slows that down."""
+    p_top = p.circuit.pressure_limit_Pa + p.circuit.pressure_override_Pa
+    return p_top * p.total_displacement_m3_per_rad(healthy_motors)
+
+
 def speed_bound(p: SlewingParams, n_motors: int) -> float:
     """|omega_M| beyond which a run is declared diverged: 1000 times the no-load top speed
     (step_loop's divergence check, for every driver of it)."""

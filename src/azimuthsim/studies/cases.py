@@ -320,9 +320,11 @@ def _step_metrics(pl: StepPayload) -> dict[str, float]:
 
 
 def _dp_metrics(pl: DPPayload) -> dict[str, float]:
-    from azimuthsim.dp.metrics import dp_metrics
+    from azimuthsim.dp.metrics import check_metrics_start, dp_metrics
     from azimuthsim.dp.simulator import simulate_dp
 
+    # a metrics window beyond the run fails the case before it runs (dp_metrics refuses too)
+    check_metrics_start(pl.scenario.metrics_start_s, pl.scenario.duration_s)
     run = simulate_dp(pl.scenario, thrusters=pl.thrusters, allocator=pl.allocator)
     m = dp_metrics(run)
     m.pop("duration_s", None)

@@ -43,7 +43,10 @@ from azimuthsim.studies.store import CaseRecord, CaseStore
 ProgressFn = Callable[[int, int, int], None]  # (done, failed, total)
 DEFAULT_CONNECT_TIMEOUT_S = 10.0
 
-_ADDRESS = re.compile(r"^[a-z][a-z0-9+.-]*://\S+$")
+_ADDRESS = re.compile(r"^(tcp|tls|ws|wss|ucx)://(\[[0-9A-Fa-f:.]+\]|[^\s:/\[\]]+):(\d{1,5})$")
+"""A scheduler address distributed can dial: PROTOCOL://HOST:PORT (IPv6 hosts in brackets)."""
+
+MAX_CONNECT_TIMEOUT_S = 3600.0
 
 
 class StudyError(InputError):
@@ -57,21 +60,32 @@ class StudyError(InputError):
 
 
 @contextmanager
-def quiet_dask() -> Iterator[None]:
-    """Dask's loggers at ERROR for the duration (worker restarts etc. are expected here), and
-    no warning that the scheduler's HTTP port 8787 is taken (it then picks a free one)."""
-    names = ("distributed", "distributed.nanny", "distributed.scheduler", "distributed.worker",
-             "distributed.core", "distributed.comm", "distributed.client", "tornado")
-    old = {n: logging.getLogger(n).level for n in names}
+def quiet_dask(log_file: Path | None = None) -> Iterator[None]:
+    """Nothing of Dask's on stderr for the duration: its loggers (worker restarts, a lost
+    scheduler: expected here, and reported by the study as one line) write to ``log_file``
+    (the study folder's dask.log, created when something is logged) or nowhere, and no warning
+    that the scheduler's HTTP port 8787 is taken (it then picks a free one)."""
+    names = ("distributed", "tornado")
+    saved = {}
+    handler: logging.Handler = (logging.FileHandler(log_file, delay=True, encoding="utf-8")
+                                if log_file is not None else logging.NullHandler())
+    handler.setFormatter(logging.Formatter("%(asctime)s %(name)s %(levelname)s %(message)s"))
     for n in names:
-        logging.getLogger(n).setLevel(logging.ERROR)
+        lg = logging.getLogger(n)
+        saved[n] = (lg.handlers[:], lg.propagate, lg.level)
+        lg.handlers = [handler]
+        lg.propagate = False
+        lg.setLevel(logging.WARNING)
     try:
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message=r"Port \d+ is already in use")
             yield
     finally:
-        for n, level in old.items():
-            logging.getLogger(n).setLevel(level)
+        for n, (handlers, propagate, level) in saved.items():
+            lg = logging.getLogger(n)
+            lg.handlers, lg.propagate = handlers, propagate
+            lg.setLevel(level)
+        handler.close()
 
 
 def _distributed() -> Any:
@@ -82,9 +96,17 @@ def _distributed() -> Any:
 
 
 def check_scheduler_address(address: str) -> None:
-    if not _ADDRESS.match(address):
+    m = _ADDRESS.match(address)
+    if m is None or not 1 <= int(m.group(3)) <= 65535:
         raise StudyError(f"--scheduler {address!r} is not a scheduler address: give "
-                         "PROTOCOL://HOST:PORT, e.g. tcp://10.0.0.5:8786")
+                         "PROTOCOL://HOST:PORT with PROTOCOL tcp, tls, ws, wss or ucx and "
+                         "PORT 1..65535, e.g. tcp://10.0.0.5:8786")
+
+
+def check_connect_timeout(timeout_s: float) -> None:
+    if not (math.isfinite(timeout_s) and 0.1 <= timeout_s <= MAX_CONNECT_TIMEOUT_S):
+        raise StudyError(f"--connect-timeout-s = {timeout_s!r} s is out of range: allowed "
+                         f"0.1 <= x <= {MAX_CONNECT_TIMEOUT_S:g}")
 
 
 class Cluster:
@@ -94,6 +116,7 @@ class Cluster:
                  connect_timeout_s: float = DEFAULT_CONNECT_TIMEOUT_S) -> None:
         if scheduler is not None:
             check_scheduler_address(scheduler)
+        check_connect_timeout(connect_timeout_s)
         if workers is not None and workers < 1:
             raise StudyError(f"--workers must be >= 1, got {workers}")
         self.scheduler = scheduler
@@ -118,7 +141,7 @@ class Cluster:
             n = self.workers or max(1, os.cpu_count() or 1)
             self._cluster = dd.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                             dashboard_address=None,
-                                            silence_logs=logging.ERROR)
+                                            silence_logs=logging.CRITICAL)
             self._client = dd.Client(self._cluster, set_as_default=False)
         else:
             try:
@@ -356,14 +379,21 @@ def run_study(spec: StudySpec, out: Path, *, scheduler: str | None = None,
         bis = BisectionDriver(spec, resolver, points)
         driver = bis
     cluster = Cluster(scheduler, workers, connect_timeout_s)
-    with quiet_dask():
+    created = not out.exists()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise StudyError(f"cannot create output directory {out}: {exc}") from None
+    aio.check_writable_dir(out)
+    with quiet_dask(out / "dask.log"):
         try:
             if scheduler is not None:
-                cluster.client()  # a named cluster is checked at once, even with nothing to do
-            try:
-                out.mkdir(parents=True, exist_ok=True)
-            except OSError as exc:
-                raise StudyError(f"cannot create output directory {out}: {exc}") from None
+                try:
+                    cluster.client()  # a named cluster is checked at once
+                except BaseException:
+                    if created and not any(out.iterdir()):
+                        out.rmdir()  # refused: leave no empty study folder behind
+                    raise
             store = CaseStore(out / "cases")
             records, stats = execute(driver, store, cluster, retry_failed=retry_failed,
                                      progress=progress)
