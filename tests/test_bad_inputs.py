@@ -76,14 +76,19 @@ CASES: list[tuple[str, list[str], str]] = [
      "GB of memory"),
     ("duration 1e7", ["step", "--target-deg", "10", "--out", "a.csv", "--duration-s", "1e7"],
      "GB of memory"),
+    ("metrics start negative", ["dp", "--scenario", "station-keeping", "--out", "d",
+                                "--metrics-start-s", "-1"], "--metrics-start-s"),
+    ("metrics start after the end", ["dp", "--scenario", "station-keeping", "--out", "d",
+                                     "--duration-s", "100", "--metrics-start-s", "150"],
+     "metrics_start_s"),
     ("dp duration 1e12", ["dp", "--scenario", "station-keeping", "--out", "d", "--duration-s",
                           "1e12"], "GB of memory"),
     ("inner 1e-9", ["step", "--target-deg", "10", "--out", "a.csv", "--inner-period-s", "1e-9",
                     "--duration-s", "20"], "GB of memory"),
     # file-system errors on --out
     ("step under /proc", ["step", "--target-deg", "10", "--out", "/proc/a.csv"], "/proc"),
-    ("step missing parent", ["step", "--target-deg", "10", "--out", "no/a.csv"],
-     "does not exist"),
+    ("step under a file", ["step", "--target-deg", "10", "--out", "/dev/null/a.csv"],
+     "not a directory"),
     ("step name too long", ["step", "--target-deg", "10", "--out", f"{LONG}.csv"], "too long"),
     ("plot under /proc", ["step", "--target-deg", "10", "--out", "a.csv", "--plot",
                           "/proc/a.png"], "/proc"),
@@ -237,3 +242,27 @@ def test_step_writes_its_csv_and_png_together(tmp_path: Path) -> None:
     assert ok.returncode == 0, ok.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ok.png", "run.csv", "run.png"]
     assert math.isfinite(len((tmp_path / "run.csv").read_text()))
+
+
+def test_a_killed_dp_run_leaves_the_previous_folder_whole(tmp_path: Path) -> None:
+    """SIGKILL of a long `dp` into a folder holding an earlier run, while it streams its
+    series: the earlier run's files are untouched, and the next run clears the temporaries."""
+    first = _run(["dp", "--scenario", "station-keeping", "--duration-s", "300", "--out", "d"],
+                 tmp_path)
+    assert first.returncode == 0, first.stderr
+    before = _folder(tmp_path / "d")
+    assert "timeseries.parquet" in before and "azimuthsim-run.json" in before
+    proc = subprocess.Popen([EXE, "dp", "--scenario", "station-keeping", "--duration-s", "36000",
+                             "--seed", "2", "--out", "d"], cwd=tmp_path, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    _wait_for_stage(tmp_path, proc)
+    time.sleep(1.0)
+    proc.kill()
+    proc.communicate(timeout=60)
+    assert _folder(tmp_path / "d") == before
+    assert any(p.name.startswith(".azs-") for p in tmp_path.iterdir())  # what SIGKILL left
+    again = _run(["dp", "--scenario", "station-keeping", "--duration-s", "300", "--out", "d"],
+                 tmp_path)
+    assert again.returncode == 0, again.stderr
+    assert [p.name for p in tmp_path.iterdir()] == ["d"]
+    assert _folder(tmp_path / "d") == before  # same seed, same bytes

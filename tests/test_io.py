@@ -87,8 +87,13 @@ def test_several_files_appear_together_or_not_at_all(tmp_path: Path) -> None:
 
 
 def test_unwritable_or_missing_places_are_refused(tmp_path: Path) -> None:
-    with pytest.raises(OutputError, match="does not exist"):
-        io.check_output_file(tmp_path / "no" / "a.csv")
+    io.check_output_file(tmp_path / "no" / "a.csv")  # missing folders are created on writing
+    assert not (tmp_path / "no").exists()
+    io.write_text(tmp_path / "no" / "a.csv", "x")
+    assert (tmp_path / "no" / "a.csv").read_text() == "x"
+    (tmp_path / "file").write_text("")
+    with pytest.raises(OutputError, match="is not a directory"):
+        io.check_output_file(tmp_path / "file" / "a.csv")
     with pytest.raises(OutputError, match="is a directory"):
         io.check_output_file(tmp_path)
     with pytest.raises(OutputError, match="/proc"):

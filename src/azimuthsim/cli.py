@@ -184,7 +184,8 @@ def paper(
 @user_errors
 def constraints(
     params: ParamsOpt = "fs3510-paper",
-    out: Annotated[Path, typer.Option("--out", help="CSV file for the table.")] = Path(
+    out: Annotated[Path, typer.Option(
+        "--out", help="CSV file for the table (or a folder: FOLDER/constraints.csv).")] = Path(
         "out/constraints.csv"),
     healthy_motors: HealthyOpt = None,
     load_torque_Nm: LoadTorqueOpt = 0.0,
@@ -201,6 +202,8 @@ def constraints(
     finite("--tolerance-deg", tolerance_deg)
     if not 0 < tolerance_deg <= 180:
         fail(f"--tolerance-deg = {tolerance_deg!r} deg is out of range: allowed 0 < x <= 180")
+    if out.is_dir() or str(out).endswith(("/", "\\")):
+        out = out / "constraints.csv"  # a folder: the table goes into it
     check_out_file(out, ".csv")
     from azimuthsim.analysis.constraints import DEFAULT_TURNS_DEG, slew_constraints
     from azimuthsim.params import load_params
@@ -338,9 +341,16 @@ def dp(
                                            "readable path, same answers, slower).")
     ] = "compiled",
     slewing_params: SlewingParamsOpt = None,
+    metrics_start_s: Annotated[
+        float | None, typer.Option("--metrics-start-s",
+                                   help="Metrics from this time on, s (default: the "
+                                        "scenario's; it must lie inside the run).")
+    ] = None,
 ) -> None:
     """Run a DP scenario: vessel, environment, DP controller, allocation, thrusters."""
     _check_dp_args(duration_s, out, slewing_params)
+    import dataclasses
+
     from azimuthsim import io
     from azimuthsim.dp.metrics import check_metrics_start
     from azimuthsim.dp.scenario import load_scenario
@@ -348,6 +358,11 @@ def dp(
     from azimuthsim.reports.dp import run_metadata, stream_run
 
     sc = load_scenario(scenario)
+    if metrics_start_s is not None:
+        if not (math.isfinite(metrics_start_s) and metrics_start_s >= 0):
+            fail(f"--metrics-start-s = {metrics_start_s!r} s is out of range: allowed 0 <= x "
+                 "(inside the run)")
+        sc = dataclasses.replace(sc, metrics_start_s=float(metrics_start_s))
     total, rng_seed = run_options(sc, thrusters, allocator, engine, duration_s, seed)
     check_metrics_start(sc.metrics_start_s, total)
     meta = run_metadata(sc, seed=rng_seed, duration_s=total,

@@ -110,7 +110,14 @@ def check_output_file(path: Path) -> None:
     except OSError as exc:
         raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
     parent = path.parent if str(path.parent) else Path(".")
-    check_writable_dir(parent)
+    # missing folders are created when the file is written: the nearest existing one must be
+    # a writable folder
+    existing = parent
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if existing.exists() and not existing.is_dir():
+        raise OutputError(f"cannot write {path}: {existing} is not a directory")
+    check_writable_dir(existing)
 
 
 def _check_name_length(path: Path) -> None:
@@ -129,6 +136,15 @@ def _check_name_length(path: Path) -> None:
                           f"bytes, the file system allows {limit}")
 
 
+def _make_parent(parent: Path) -> None:
+    """Create an output file's missing folders (as ``mkdir -p``), or refuse in one line."""
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"cannot create output directory {parent}: "
+                          f"{exc.strerror or exc}") from None
+
+
 @contextmanager
 def atomic_open(path: Path, mode: str = "w") -> Iterator[IO[Any]]:
     """Open a temporary file beside ``path``; on success it replaces ``path`` atomically."""
@@ -137,8 +153,7 @@ def atomic_open(path: Path, mode: str = "w") -> Iterator[IO[Any]]:
     if path.exists() and path.is_dir():
         raise OutputError(f"output path {path} is a directory")
     parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise OutputError(f"output directory {parent} does not exist")
+    _make_parent(parent)
     remove_stale_temporaries(path)
     try:
         fd, tmp = tempfile.mkstemp(prefix=_temp_stem(path) + ".", suffix=".tmp", dir=parent)
@@ -251,6 +266,7 @@ def atomic_files(*paths: Path) -> Iterator[tuple[Path, ...]]:
     try:
         for t in targets:
             parent = t.parent if str(t.parent) else Path(".")
+            _make_parent(parent)
             check_writable_dir(parent)
             _check_name_length(t)
             remove_stale_temporaries(t)
