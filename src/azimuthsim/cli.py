@@ -202,7 +202,7 @@ def constraints(
     finite("--tolerance-deg", tolerance_deg)
     if not 0 < tolerance_deg <= 180:
         fail(f"--tolerance-deg = {tolerance_deg!r} deg is out of range: allowed 0 < x <= 180")
-    if out.is_dir() or str(out).endswith(("/", "\\")):
+    if out.is_dir():
         out = out / "constraints.csv"  # a folder: the table goes into it
     check_out_file(out, ".csv")
     from azimuthsim.analysis.constraints import DEFAULT_TURNS_DEG, slew_constraints
@@ -313,10 +313,7 @@ def _check_dp_args(duration_s: float | None, out: Path, slewing_params: str | No
         finite("--duration-s", duration_s)
     if out.exists() and not out.is_dir():
         fail(f"--out {out} exists and is not a directory")
-    if out.is_dir():  # a missing --out: its parent is checked when the staged folder is made
-        from azimuthsim import io
-
-        io.check_writable_dir(out, "--out")
+    # (whether --out can be written is checked by io.staged_folder, before the simulation)
     if slewing_params is not None:
         from azimuthsim.params import load_params
 

@@ -38,7 +38,7 @@ def _temp_stem(path: Path) -> str:
 def remove_stale_temporaries(path: Path) -> None:
     """Remove what killed runs left beside ``path`` (its temporaries' names, see the module
     docstring); a temporary that cannot be removed is left alone."""
-    parent = path.parent if str(path.parent) else Path(".")
+    parent = path.parent
     stem = _temp_stem(path) + "."
     try:
         entries = list(parent.iterdir())
@@ -58,7 +58,6 @@ def remove_stale_temporaries(path: Path) -> None:
 def check_writable_dir(folder: Path, what: str = "output directory") -> None:
     """Refuse (OutputError) a folder that does not exist or where no file can be created: a
     probe file is created and removed, which also catches read-only and special file systems."""
-    folder = folder if str(folder) else Path(".")
     _check_name_length(folder / "x")
     if not folder.is_dir():
         raise OutputError(f"{what} {folder} does not exist")
@@ -109,7 +108,7 @@ def check_output_file(path: Path) -> None:
             raise OutputError(f"output path {path} is a directory")
     except OSError as exc:
         raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
-    parent = path.parent if str(path.parent) else Path(".")
+    parent = path.parent
     # missing folders are created when the file is written: the nearest existing one must be
     # a writable folder
     existing = parent
@@ -122,7 +121,7 @@ def check_output_file(path: Path) -> None:
 
 def _check_name_length(path: Path) -> None:
     """Refuse a path with a component longer than the file system allows (PC_NAME_MAX)."""
-    parent = path.parent if str(path.parent) else Path(".")
+    parent = path.parent
     try:
         limit = os.pathconf(parent, "PC_NAME_MAX")
     except (OSError, ValueError):
@@ -131,9 +130,14 @@ def _check_name_length(path: Path) -> None:
         if len(part.encode("utf-8", "surrogateescape")) > limit:
             raise OutputError(f"output name {part[:40]}... is too long: {len(part)} bytes, "
                               f"the file system allows {limit}")
-    if len(path.name.encode("utf-8", "surrogateescape")) > limit:
-        raise OutputError(f"output name {path.name[:40]}... is too long: {len(path.name)} "
-                          f"bytes, the file system allows {limit}")
+
+
+def _creation_mode(bits: int) -> int:
+    """``bits`` as a new file or folder gets them (0666 / 0777 less the umask): mkstemp and
+    mkdtemp create theirs 0600 / 0700."""
+    umask = os.umask(0)
+    os.umask(umask)
+    return bits & ~umask
 
 
 def _make_parent(parent: Path) -> None:
@@ -152,7 +156,7 @@ def atomic_open(path: Path, mode: str = "w") -> Iterator[IO[Any]]:
     _check_name_length(path)
     if path.exists() and path.is_dir():
         raise OutputError(f"output path {path} is a directory")
-    parent = path.parent if str(path.parent) else Path(".")
+    parent = path.parent
     _make_parent(parent)
     remove_stale_temporaries(path)
     try:
@@ -160,10 +164,7 @@ def atomic_open(path: Path, mode: str = "w") -> Iterator[IO[Any]]:
     except OSError as exc:
         raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
     try:
-        # mkstemp creates the file 0600; give it the mode any new file gets (0666 & ~umask)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.fchmod(fd, 0o666 & ~umask)
+        os.fchmod(fd, _creation_mode(0o666))  # mkstemp creates the file 0600
         encoding = None if "b" in mode else "utf-8"
         newline = None if "b" in mode else ""
         with os.fdopen(fd, mode, encoding=encoding, newline=newline) as fh:
@@ -200,14 +201,11 @@ def staged_folder(out: Path, meta: Mapping[str, Any] | None = None) -> Iterator[
     _check_name_length(out)
     if out.exists() and not out.is_dir():
         raise OutputError(f"--out {out} exists and is not a directory")
-    parent = out.parent if str(out.parent) else Path(".")
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise OutputError(f"cannot create output directory {parent}: "
-                          f"{exc.strerror or exc}") from None
+    parent = out.parent
+    _make_parent(parent)
     check_writable_dir(parent)
-    _check_name_length(out)
+    if out.is_dir():
+        check_writable_dir(out, "--out")  # refused now, not after the run
     remove_stale_temporaries(out)
     stem = _temp_stem(out)
     try:
@@ -216,9 +214,7 @@ def staged_folder(out: Path, meta: Mapping[str, Any] | None = None) -> Iterator[
         raise OutputError(f"cannot write to {parent}: {exc.strerror or exc}") from None
     old: Path | None = None
     try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(stage, 0o777 & ~umask)
+        os.chmod(stage, _creation_mode(0o777))
         yield stage
         entries = sorted(e.name for e in stage.iterdir())
         out.mkdir(exist_ok=True)
@@ -265,16 +261,14 @@ def atomic_files(*paths: Path) -> Iterator[tuple[Path, ...]]:
     temps: list[Path] = []
     try:
         for t in targets:
-            parent = t.parent if str(t.parent) else Path(".")
+            parent = t.parent
             _make_parent(parent)
             check_writable_dir(parent)
             _check_name_length(t)
             remove_stale_temporaries(t)
             fd, name = tempfile.mkstemp(prefix=_temp_stem(t) + ".", suffix=".tmp", dir=parent)
             temps.append(Path(name))
-            umask = os.umask(0)
-            os.umask(umask)
-            os.fchmod(fd, 0o666 & ~umask)
+            os.fchmod(fd, _creation_mode(0o666))
             os.close(fd)
         yield tuple(temps)
         for staged, t in zip(temps, targets, strict=True):

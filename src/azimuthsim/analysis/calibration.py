@@ -145,7 +145,6 @@ def calibrate(
     x0 = np.log([float(getattr(getattr(p, u.section), u.field)) for u in unknowns])
     x0 = np.clip(x0, lo, hi)
     count = [0]
-    valid = [0]
     first_error: list[str] = []
 
     def cost(z: np.ndarray) -> float:
@@ -161,14 +160,13 @@ def calibrate(
         c = float(np.sum(r**2) + np.sum((z - zc) ** 2))
         if not math.isfinite(c):
             return INVALID_COST
-        valid[0] += 1
         if progress is not None:
             progress(count[0], c)
         return c
 
     opt = minimize(cost, x0, method="Nelder-Mead",
                    options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-6})
-    if valid[0] == 0 or not float(opt.fun) < INVALID_COST:
+    if not float(opt.fun) < INVALID_COST:  # every trial invalid, diverged or not finite
         why = f" (first: {first_error[0]})" if first_error else ""
         raise DivergenceError(f"calibration found no finite cost in {count[0]} evaluations: "
                               f"every trial set was invalid or diverged{why}; nothing written")

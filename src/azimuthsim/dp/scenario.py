@@ -27,6 +27,7 @@ from typing import Any
 from azimuthsim.dp.dp_controller import DPControllerParams, controller_from_table
 from azimuthsim.dp.environment import EnvironmentParams, environment_from_table
 from azimuthsim.dp.layout import ThrusterSpec, check_inside_hull, layout_from_list, load_layout
+from azimuthsim.dp.thrusters import excess_motor_faults
 from azimuthsim.dp.vessel import VesselParams, load_vessel
 from azimuthsim.errors import ParameterError
 from azimuthsim.io import load_named_toml
@@ -251,16 +252,12 @@ def _faults(data: dict[str, Any], source: str,
         raise ParameterError(f"{source}: fault must be a list of [[fault]] tables")
     names = {s.name: s for s in specs}
     faults = tuple(_fault(f, f"fault[{i}]", source, names) for i, f in enumerate(raw_faults))
-    lost: dict[str, int] = {}
-    for f in faults:
-        if f.kind == "motors-lost":
-            lost[f.thruster] = lost.get(f.thruster, 0) + f.motors
-    for name, n in lost.items():
-        installed = load_params(names[name].slewing_params).motor.motors_installed
-        if n > installed:
-            raise ParameterError(f"{source}: the motors-lost faults of {name} lose {n} motors "
-                                 f"and its slewing set {names[name].slewing_params} has "
-                                 f"{installed}")
+    lost = [(f.thruster, f.motors) for f in faults if f.kind == "motors-lost"]
+    installed = {name: load_params(names[name].slewing_params).motor.motors_installed
+                 for name in {name for name, _ in lost}}
+    for name, n, k in excess_motor_faults(installed, lost):
+        raise ParameterError(f"{source}: the motors-lost faults of {name} lose {n} motors and "
+                             f"its slewing set {names[name].slewing_params} has {k}")
     return faults
 
 

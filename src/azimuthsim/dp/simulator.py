@@ -256,9 +256,9 @@ def simulate_dp(
     models = [thr.thruster_model(s, thrusters, slewing_params) for s in specs]
     thr.check_motor_faults(models, [(f.thruster, f.motors) for f in sc.faults
                                     if f.kind == "motors-lost"])
+    columns = column_names(names)
     samples = n_ticks // nv + 2
-    per_sample = ENVIRONMENT_BYTES_PER_SAMPLE + (
-        8 * len(column_names(names)) if sinks is None else 0)
+    per_sample = ENVIRONMENT_BYTES_PER_SAMPLE + (8 * len(columns) if sinks is None else 0)
     io.check_memory(samples * per_sample, f"a DP run of {samples:,} vessel steps "
                                           f"({duration:g} s at {h_v:g} s)")
     fleet = thr.Fleet.build(models, 0.0)  # azimuths start pointing forward
@@ -278,7 +278,6 @@ def simulate_dp(
     is_azimuth = np.array([s.kind == "azimuth" for s in specs])
     hydraulic = np.array([m.hydraulic for m in models])
 
-    columns = column_names(names)
     n_rows = n_ticks // nv + 1
     memory = ColumnSink() if sinks is None else None
     targets: Sequence[RowSink] = [memory] if memory is not None else sinks or []

@@ -31,6 +31,7 @@ stay in Python.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -74,18 +75,26 @@ def thruster_model(spec: ThrusterSpec, thrusters: str,
     return ThrusterModel(spec, True, p, plant_constants(p))
 
 
+def excess_motor_faults(installed: Mapping[str, int], lost: Iterable[tuple[str, int]]
+                        ) -> list[tuple[str, int, int]]:
+    """(thruster, motors its motors-lost faults lose in all, motors installed) of every
+    thruster in ``installed`` whose faults (``lost``: (thruster, motors) per fault) lose more
+    motors than it has: the one rule behind the scenario's check and the run's."""
+    total: dict[str, int] = {}
+    for name, motors in lost:
+        total[name] = total.get(name, 0) + motors
+    return [(name, n, installed[name]) for name, n in total.items()
+            if name in installed and n > installed[name]]
+
+
 def check_motor_faults(models: list[ThrusterModel], lost: list[tuple[str, int]]) -> None:
     """Refuse (InputError), before a run, motors-lost faults that lose more motors of a
     thruster than it has: ``lost`` holds (thruster name, motors) of every such fault."""
     installed = {m.spec.name: m.slewing_params.motor.motors_installed for m in models
                  if m.slewing_params is not None}
-    total: dict[str, int] = {}
-    for name, motors in lost:
-        total[name] = total.get(name, 0) + motors
-    for name, n in total.items():
-        if name in installed and n > installed[name]:
-            raise InputError(f"thruster {name}: its motors-lost faults lose {n} motors and "
-                             f"{installed[name]} are installed")
+    for name, n, k in excess_motor_faults(installed, lost):
+        raise InputError(f"thruster {name}: its motors-lost faults lose {n} motors and "
+                         f"{k} are installed")
 
 
 @jitable

@@ -110,15 +110,6 @@ class FieldSpec(NamedTuple):
         return cls(m["kind"], m["unit"], m["doc"], m.get("range"), m.get("choices", ()))
 
 
-def number_spec(unit: str, doc: str, low: float = -INF, high: float = INF, *,
-                low_open: bool = True, high_open: bool = False) -> FieldSpec:
-    return FieldSpec("number", unit, doc, (low, high, low_open, high_open))
-
-
-def integer_spec(unit: str, doc: str, low: float = -INF, high: float = INF) -> FieldSpec:
-    return FieldSpec("integer", unit, doc, (low, high, False, False))
-
-
 def describe_range(rng: Range) -> str:
     """'0 < x <= 10', 'x <= 5', or 'any finite x'."""
     low, high, low_open, high_open = rng
@@ -263,8 +254,3 @@ def record_to_table(obj: Any) -> dict[str, Any]:
         value = getattr(obj, f.name)
         out[edge.key if edge else f.name] = value / edge.factor if edge else value
     return out
-
-
-def field_docs(cls: Any) -> Mapping[str, FieldSpec]:
-    """Declarations by field name (the docs tables and FMU variables read them)."""
-    return {f.name: FieldSpec.of(f) for f in declared(cls)}
