@@ -21,6 +21,7 @@ from azimuthsim.cli_common import (
     OneLineErrors,
     ParamsOpt,
     check_out_file,
+    compile_notice,
     fail,
     finite,
     progress_bar,
@@ -135,6 +136,8 @@ def step(
         typer.echo(f"azimuthsim: warning: the load torque {load_torque_Nm:g} N*m exceeds the "
                    f"{hold:g} N*m the healthy motors can hold (p_max D_M): the thruster is "
                    "back-driven", err=True)
+    if engine == "compiled":
+        compile_notice()
     run = simulate_step(p, scenario, engine=engine)
     raise_if_interrupted()
     # the CSV and the PNG appear together or not at all
@@ -171,7 +174,7 @@ def paper(
     p = load_params(params)
     with io.staged_folder(out, {"command": "paper", "params": p.name,
                                 "version": __version__}) as stage, \
-            progress_bar(11, "paper scenarios") as prog:
+            progress_bar(11, "paper scenarios", engine="python") as prog:
         task = prog.add_task("", total=11)
         result = paper_report(p, stage, progress=lambda key: prog.update(task, advance=1,
                                                                           description=key),
@@ -210,7 +213,7 @@ def constraints(
     from azimuthsim.reports.paper import constraints_outputs
 
     p = load_params(params)
-    with progress_bar(len(DEFAULT_TURNS_DEG), "turns") as prog:
+    with progress_bar(len(DEFAULT_TURNS_DEG), "turns", engine="python") as prog:
         task = prog.add_task("", total=len(DEFAULT_TURNS_DEG))
         c = slew_constraints(
             p, healthy_motors=healthy_motors, load_torque_Nm=load_torque_Nm,
@@ -273,7 +276,7 @@ def calibrate(
 
     p = load_params(params)
     unknowns = [u for u in PAPER_UNKNOWNS if u.field != "shaft_inertia_kg_m2"]
-    with progress_bar(max_evaluations, "calibration") as prog:
+    with progress_bar(max_evaluations, "calibration", engine="python") as prog:
         task = prog.add_task("", total=max_evaluations)
         res = fit(p, unknowns, max_evaluations=max_evaluations,
                   progress=lambda n, c: prog.update(task, completed=n,
@@ -368,7 +371,7 @@ def dp(
     # the staged folder is made (and --out's parent checked) before the simulation: the series
     # is written into it as the run goes
     with io.staged_folder(out, {"command": "dp", **meta}) as stage, \
-            progress_bar(1, "dp") as prog:
+            progress_bar(1, "dp", engine=engine) as prog:
         task = prog.add_task("", total=total)
         files, m = stream_run(sc, stage, thrusters=thrusters, allocator=allocator,
                               duration_s=total, seed=rng_seed, engine=engine,
@@ -425,6 +428,43 @@ def dp_compare(
         _files, md = comparison_outputs(runs, stage, meta)
         raise_if_interrupted()
     typer.echo(md)
+
+
+@app.command()
+@user_errors
+def warmup() -> None:
+    """Compile and cache every numba kernel now (e.g. in a Docker build).
+
+    The first real run then starts at once. Runs a 2 s step and a 5 s DP run of each thruster
+    kind with the compiled engine."""
+    import time
+
+    from azimuthsim import jit
+    from azimuthsim.cosim.scheduler import StepScenario, simulate_step
+    from azimuthsim.dp.scenario import load_scenario
+    from azimuthsim.dp.simulator import simulate_dp
+    from azimuthsim.params import load_params
+
+    start = time.monotonic()  # the CLI's wall clock (the simulations never read it)
+    before = jit.uncached_kernels()
+    with progress_bar(3, "warmup") as prog:
+        task = prog.add_task("", total=3)
+        simulate_step(load_params("fs3510-paper"),
+                      StepScenario(target_rad=math.radians(90.0), duration_s=2.0),
+                      engine="compiled")
+        prog.update(task, advance=1, description="step")
+        sc = load_scenario("station-keeping")
+        for thrusters in ("hydraulic", "ideal"):
+            simulate_dp(sc, thrusters=thrusters, allocator="qp-slew", duration_s=5.0,
+                        engine="compiled")
+            prog.update(task, advance=1, description=f"dp {thrusters}")
+    left = jit.uncached_kernels()
+    if left:
+        fail(f"kernels still not cached after the warm-up: {', '.join(left)} (is the package "
+             "folder writable? numba caches next to the sources)")
+    typer.echo(f"{len(jit.kernel_names())} kernels compiled and cached in "
+               f"{time.monotonic() - start:.1f} s" if before else
+               f"{len(jit.kernel_names())} kernels already cached; nothing to compile")
 
 
 # Command groups kept in their own modules (they import their heavy parts lazily too).

@@ -169,7 +169,113 @@ def make_out_dir(out: Path) -> None:
         fail(f"cannot create output directory {out}: {exc}")
 
 
-def progress_bar(total: int, label: str) -> Any:
+#: seconds between two plain progress lines off a terminal (AZIMUTHSIM_PROGRESS_INTERVAL_S)
+PLAIN_PROGRESS_INTERVAL_S = 15.0
+
+#: what compiling every kernel took on the development machine (2-core AMD EPYC Zen 2,
+#: docs/performance.md): the figure the compile notice quotes
+COMPILE_ESTIMATE_S = 120.0
+
+
+def _clock(seconds: float) -> str:
+    s = round(seconds)
+    return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}"
+
+
+class PlainProgress:
+    """Progress off a terminal (CI logs, nohup, a Dask job): one plain stderr line every
+    ``interval_s`` of wall time at most, with the percentage, the elapsed time and an estimate
+    of the time left (linear in the work done). Nothing is printed for work shorter than one
+    interval, so a short run's stderr stays empty. The rich bar's calls (``add_task``,
+    ``update``) are accepted as they are."""
+
+    def __init__(self, label: str, interval_s: float, fields_text: str = "") -> None:
+        self.label = label
+        self.interval_s = interval_s
+        self.fields_text = fields_text
+        self._total: float | None = None
+        self._done = 0.0
+        self._fields: dict[str, Any] = {}
+        self._start = self._last = 0.0
+
+    def __enter__(self) -> PlainProgress:
+        import time
+
+        self._start = self._last = time.monotonic()  # the CLI's wall clock, not the model's
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+    def add_task(self, description: str, total: float | None = None, **fields: Any) -> int:
+        self._total, self._fields = total, dict(fields)
+        return 0
+
+    def update(self, task: int, *, advance: float | None = None, completed: float | None = None,
+               total: float | None = None, description: str | None = None,
+               **fields: Any) -> None:
+        import time
+
+        del task, description
+        raise_if_interrupted()
+        if total is not None:
+            self._total = total
+        if completed is not None:
+            self._done = completed
+        if advance is not None:
+            self._done += advance
+        self._fields.update(fields)
+        now = time.monotonic()
+        if now - self._last < self.interval_s:
+            return
+        self._last = now
+        elapsed = now - self._start
+        text = f"azimuthsim: {self.label}"
+        if self._total:
+            frac = min(max(self._done / self._total, 0.0), 1.0)
+            text += f" {100 * frac:.0f} %"
+            left = f", about {_clock(elapsed * (1 - frac) / frac)} left" if frac > 0 else ""
+        else:
+            text += f" {self._done:g} done"
+            left = ""
+        if self.fields_text:
+            text += " (" + self.fields_text.format(**self._fields) + ")"
+        typer.echo(f"{text}, elapsed {_clock(elapsed)}{left}", err=True)
+
+
+def _plain_interval_s() -> float:
+    import os
+
+    raw = os.environ.get("AZIMUTHSIM_PROGRESS_INTERVAL_S")
+    try:
+        value = float(raw) if raw is not None else PLAIN_PROGRESS_INTERVAL_S
+    except ValueError:
+        value = PLAIN_PROGRESS_INTERVAL_S
+    return value if value >= 0 else PLAIN_PROGRESS_INTERVAL_S
+
+
+def compile_notice() -> None:
+    """One stderr line before numba compiles a kernel that has no cache yet (a fresh install,
+    or after the package's source changed): the first compiled run is otherwise silent for
+    about two minutes. ``azimuthsim warmup`` compiles everything ahead."""
+    from azimuthsim import jit
+
+    missing = jit.uncached_kernels()
+    if missing:
+        typer.echo(f"azimuthsim: compiling {len(missing)} kernel(s) once, about "
+                   f"{COMPILE_ESTIMATE_S / 60:.0f} min on a 2-core machine; later runs load them "
+                   "from the cache (`azimuthsim warmup` compiles them ahead)", err=True)
+
+
+def progress_bar(total: int, label: str, fields_text: str = "", engine: str = "compiled") -> Any:
+    """The progress display of long work: rich's bar on a terminal, :class:`PlainProgress`
+    lines elsewhere. ``fields_text`` formats the task's extra fields (``{done}``...). With the
+    compiled engine, says first when kernels are about to be compiled (:func:`compile_notice`)."""
+    del total
+    if engine == "compiled":
+        compile_notice()
+    if not sys.stderr.isatty():
+        return PlainProgress(label, _plain_interval_s(), fields_text)
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     class _Progress(Progress):
@@ -177,7 +283,8 @@ def progress_bar(total: int, label: str) -> Any:
             raise_if_interrupted()  # stops a long run at its next progress report
             super().update(*args, **kwargs)
 
-    prog = _Progress(TextColumn(label), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                    TextColumn("{task.description}"), transient=True,
-                    disable=not sys.stderr.isatty())
-    return prog
+    columns: list[Any] = [TextColumn(label), BarColumn()]
+    columns += ([TextColumn(fields_text.replace("{", "{task.fields[").replace("}", "]}"))]
+                if fields_text else [MofNCompleteColumn()])
+    columns += [TimeElapsedColumn(), TextColumn("{task.description}")]
+    return _Progress(*columns, transient=True)

@@ -35,3 +35,26 @@ def finite_number(value: object, name: str, error: type[AzimuthsimError] = Input
         what = f" ({unit})" if unit else ""
         raise error(f"{name} must be a finite number{what}, got {value!r}")
     return float(value)
+
+
+class MissingExtraError(AzimuthsimError, ImportError):
+    """An optional dependency group (a pip "extra") that the command needs is not installed."""
+
+
+#: the optional dependency groups of pyproject.toml and the modules each one provides
+EXTRAS: dict[str, tuple[str, ...]] = {
+    "fmu": ("pythonfmu", "fmpy", "libcosimpy"),
+    "studies": ("dask", "distributed"),
+}
+
+
+def require_extra(extra: str, what: str) -> None:
+    """Raise :class:`MissingExtraError` naming ``extra`` unless all its modules are importable
+    (found, not imported: the check costs no import time)."""
+    from importlib.util import find_spec
+
+    missing = [m for m in EXTRAS[extra] if find_spec(m) is None]
+    if missing:
+        raise MissingExtraError(
+            f"{what} needs the [{extra}] extra ({', '.join(missing)} not installed): "
+            f"pip install 'azimuthsim[{extra}]'")

@@ -127,4 +127,33 @@ def cached_kernel(fn: F, **options: Any) -> F:
     it on the next call."""
     dispatcher = numba.njit(cache=True, **options)(fn)
     invalidate_if_sources_changed(dispatcher, package_source_digest())
+    _KERNELS.append(dispatcher)
     return dispatcher  # type: ignore[no-any-return]
+
+
+_KERNELS: list[Any] = []
+
+
+def is_cached(dispatcher: Any) -> bool:
+    """Whether ``dispatcher`` has compiled code already: in memory, or in its on-disk cache
+    index (numba's ``IndexDataCacheFile``; an index flushed by
+    :func:`invalidate_if_sources_changed` is empty). Unknown cache layouts count as cached, so
+    a numba release that changes them costs a missing notice, never a false one."""
+    if dispatcher.signatures:
+        return True
+    cache = getattr(dispatcher, "_cache", None)
+    try:
+        return bool(cache._cache_file._load_index())  # type: ignore[union-attr]
+    except Exception:  # private numba API: a layout it does not have counts as cached
+        return True
+
+
+def kernel_names() -> list[str]:
+    """Names of the kernels imported so far (:func:`cached_kernel`)."""
+    return [d.py_func.__qualname__ for d in _KERNELS]
+
+
+def uncached_kernels() -> list[str]:
+    """Names of the kernels imported so far (:func:`cached_kernel`) that their first call will
+    compile: what the CLI's compile notice counts."""
+    return [d.py_func.__qualname__ for d in _KERNELS if not is_cached(d)]

@@ -40,7 +40,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.signal import lfilter
 
 from azimuthsim.dp.vessel import Vec, VesselConstants, VesselParams
 from azimuthsim.errors import ParameterError, TimingError
@@ -268,7 +267,15 @@ def _gauss_markov(n: int, dt_s: float, sigma: float, time_constant_s: float,
     drive = sigma * math.sqrt(max(0.0, 1.0 - phi * phi))
     e = drive * w
     e[0] = sigma * w[0]
-    x: Floats = np.asarray(lfilter([1.0], [1.0, -phi], e), dtype=float)
+    # the recursion x_k = e_k + phi x_{k-1} in plain floats: the very arithmetic of
+    # scipy.signal.lfilter([1], [1, -phi], e) (so the same bits), without importing scipy.signal
+    # (about a second) into every DP run
+    out = []
+    acc = 0.0
+    for ek in e.tolist():
+        acc = ek + phi * acc
+        out.append(acc)
+    x: Floats = np.asarray(out, dtype=float)
     return x
 
 

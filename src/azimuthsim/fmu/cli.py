@@ -11,6 +11,7 @@ from typing import Annotated
 import typer
 
 from azimuthsim.cli_common import ParamsOpt, make_out_dir, user_errors
+from azimuthsim.errors import require_extra
 
 fmu_app = typer.Typer(
     name="fmu",
@@ -26,6 +27,7 @@ OutOpt = Annotated[
 
 
 def _build(kind: str, params: str, out: Path) -> None:
+    require_extra("fmu", f"azimuthsim fmu {'build' if kind == 'thruster' else 'build-controller'}")
     from azimuthsim.fmu.build import build_fmu
     from azimuthsim.fmu.variables import CONTROLLER_VARIABLES, THRUSTER_VARIABLES
     from azimuthsim.params import load_params

@@ -290,10 +290,12 @@ def _step_metrics(pl: StepPayload) -> dict[str, float]:
     from azimuthsim.analysis.metrics import settling_time_s, signed_peak, time_to_fraction_s
     from azimuthsim.cosim.scheduler import healthy_count, simulate_step
     from azimuthsim.slewing.reach import slew_window_from_rest
+    from azimuthsim.slewing.slewing_system import holding_torque_Nm
 
     run = simulate_step(pl.params, pl.scenario, engine="compiled")
+    healthy = healthy_count(pl.params, pl.scenario.healthy_motors)
     back, ahead = slew_window_from_rest(
-        pl.params, healthy_motors=healthy_count(pl.params, pl.scenario.healthy_motors),
+        pl.params, healthy_motors=healthy,
         load_torque_Nm=pl.scenario.load_torque_Nm, outer_period_s=pl.scenario.outer_period_s,
         inner_period_s=pl.scenario.inner_period_s)
     az = run.azimuth_rad
@@ -316,6 +318,9 @@ def _step_metrics(pl: StepPayload) -> dict[str, float]:
         # the allocation's slew window from rest (slewing.reach), as the DP loop uses it
         "slew_window_ahead_rad": ahead,
         "slew_window_back_rad": -back,
+        # issue 12: a load the motors cannot hold back-drives the thruster (step's warning)
+        "back_driven": float(abs(pl.scenario.load_torque_Nm)
+                             > holding_torque_Nm(pl.params, healthy)),
     }
 
 

@@ -6,22 +6,13 @@ load inside the command, so ``azimuthsim sweep --help`` stays fast.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 import typer
 
-from azimuthsim.cli_common import fail, user_errors
-
-
-def _progress() -> Any:
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
-    return Progress(TextColumn("cases"), BarColumn(),
-                    TextColumn("done {task.fields[done]} · failed {task.fields[failed]} · "
-                               "remaining {task.fields[remaining]}"),
-                    TimeElapsedColumn(), transient=True, disable=not sys.stderr.isatty())
+from azimuthsim.cli_common import fail, progress_bar, user_errors
+from azimuthsim.errors import require_extra
 
 
 def register(app: typer.Typer) -> None:
@@ -47,8 +38,10 @@ def register(app: typer.Typer) -> None:
             "--connect-timeout-s", min=0.1, help="How long to try to reach --scheduler, s.")
         ] = 10.0,
     ) -> None:
-        """Run a parameter sweep, Monte Carlo or capability study; resumable: cases already in
-        --out are not computed again."""
+        """Run a parameter sweep, Monte Carlo or capability study on Dask.
+
+        Resumable: cases already in --out are not computed again."""
+        require_extra("studies", "azimuthsim sweep")
         if scheduler is not None and workers is not None:
             fail("--workers sets the size of the local cluster; with --scheduler the cluster's "
                  "own workers are used")
@@ -60,7 +53,8 @@ def register(app: typer.Typer) -> None:
         study = load_spec(spec)
         if out.exists() and not out.is_dir():
             fail(f"--out {out} exists and is not a directory")
-        with _progress() as prog:
+        with progress_bar(0, "cases",
+                          "done {done} · failed {failed} · remaining {remaining}") as prog:
             task = prog.add_task("", total=None, done=0, failed=0, remaining="?")
 
             def tick(done: int, failed: int, total: int) -> None:

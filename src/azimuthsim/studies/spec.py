@@ -137,6 +137,7 @@ STEP_METRICS = (
     "mean_slew_rate_rad_per_s", "change_in_first_outer_period_rad",
     "peak_motor_speed_rad_per_s", "max_pressure_Pa", "peak_pump_flow_m3_per_s",
     "final_azimuth_error_rad", "slew_window_ahead_rad", "slew_window_back_rad",
+    "back_driven",  # 1 where |T_L| exceeds what the healthy motors hold (holding_torque_Nm)
 )
 DP_METRICS = (  # azimuthsim.dp.metrics.dp_metrics without its duration_s / metrics_from_s
     "rms_position_error_m", "max_position_error_m", "max_heading_error_deg",
