@@ -48,7 +48,6 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 from scipy.linalg.lapack import dgesv as _dgesv
-from scipy.optimize import nnls
 
 from azimuthsim.dp.allocation.base import (
     DEFAULT_SHORTFALL_TOL,
@@ -107,6 +106,8 @@ def _signed_multipliers_exist(grad: Floats, E: Floats, sign: Floats) -> bool:
     M = np.hstack([(E[~free] * sign[~free, None]).T, E[free].T, -E[free].T])
     if M.shape[1] == 0:
         return bool(np.max(np.abs(grad), initial=0.0) <= 1e-9)
+    from scipy.optimize import nnls  # rarely needed; scipy.optimize costs ~0.3 s to import
+
     _, resid = nnls(M, -grad)
     return bool(resid <= 1e-7 * (1.0 + float(np.max(np.abs(grad)))))
 
