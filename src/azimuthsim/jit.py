@@ -12,6 +12,14 @@ loops at 256 bits to spare the clock drop of 512-bit arithmetic. For the batch k
 this package's: only with ``AZIMUTHSIM_PREFER_512_BIT=1`` in the environment (and neither
 NUMBA_CPU_NAME nor NUMBA_CPU_FEATURES chosen) does importing azimuthsim switch it off, before
 numba builds its target machine. Nothing else about numba's configuration is touched.
+
+numba is imported only when something needs it, so a process that only runs the Python path
+(an FMU instance, ``--help``) does not pay for it (numba, llvmlite and the parts of scipy numba
+loads: about 0.25 s here, docs/fmu.md). :func:`jitable` registers a function with numba at once
+if numba is imported already, otherwise right after numba's import, whoever imports it (a
+one-shot import hook); :func:`cached_kernel` compiles on the first call, which imports numba.
+So a compiled kernel, or any ``numba.njit`` function of a test or a user, sees every jitable
+function of the modules imported so far, exactly as when numba was imported up front.
 """
 
 from __future__ import annotations
@@ -42,18 +50,77 @@ def _prefer_512_bit_vectors() -> None:
         config.CPU_FEATURES = features  # type: ignore[attr-defined]
 
 
-_prefer_512_bit_vectors()
+_prefer_512_bit_vectors()  # imports numba only when AZIMUTHSIM_PREFER_512_BIT=1 asks for it
 
 import hashlib  # noqa: E402
+import importlib.abc  # noqa: E402
+import importlib.util  # noqa: E402
+import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
+from types import ModuleType  # noqa: E402
 
-import numba  # noqa: E402
-from numba.extending import register_jitable  # noqa: E402
+_PENDING: list[Callable[[], None]] = []
+"""Registrations with numba waiting for numba's import (:func:`when_numba_loads`)."""
+
+
+def _numba_loaded() -> bool:
+    module = sys.modules.get("numba")
+    spec = getattr(module, "__spec__", None)
+    # a module in sys.modules is only complete once its code has run: importlib marks a
+    # module that is still executing with spec._initializing
+    return module is not None and not getattr(spec, "_initializing", False)
+
+
+def _run_pending() -> None:
+    while _PENDING:
+        _PENDING.pop(0)()
+
+
+class _AfterNumbaImport(importlib.abc.MetaPathFinder):
+    """One-shot import hook: runs the pending registrations once ``import numba`` is done."""
+
+    def find_spec(self, fullname: str, path: Any = None, target: Any = None) -> Any:
+        if fullname != "numba":
+            return None
+        sys.meta_path.remove(self)  # one shot; the other finders locate numba
+        spec = importlib.util.find_spec(fullname)
+        loader = None if spec is None else spec.loader
+        if loader is None or not hasattr(loader, "exec_module"):
+            return spec
+        run = loader.exec_module
+
+        def exec_module(module: ModuleType) -> None:
+            run(module)
+            _run_pending()
+
+        loader.exec_module = exec_module  # type: ignore[method-assign]
+        return spec
+
+
+def when_numba_loads(register: Callable[[], None]) -> None:
+    """Call ``register`` now if numba is imported, else right after numba's import."""
+    if _numba_loaded():
+        _run_pending()
+        register()
+        return
+    _PENDING.append(register)
+    if not any(isinstance(f, _AfterNumbaImport) for f in sys.meta_path):
+        sys.meta_path.insert(0, _AfterNumbaImport())
+
+
+def _register_jitable(fn: Callable[..., Any], **options: Any) -> None:
+    from numba.extending import register_jitable
+
+    if options:
+        register_jitable(**options)(fn)
+    else:  # numba's decorator without arguments takes the function itself
+        register_jitable(fn)
 
 
 def jitable(fn: F) -> F:
     """Register ``fn`` for use inside ``numba.njit`` code; Python calls stay plain Python."""
-    return register_jitable(fn)
+    when_numba_loads(lambda: _register_jitable(fn))
+    return fn
 
 
 def jitable_inline(fn: F) -> F:
@@ -65,7 +132,8 @@ def jitable_inline(fn: F) -> F:
     costs compile time (seconds per kernel, once: the kernels are cached), so it is kept to
     those.
     """
-    return register_jitable(inline="always")(fn)
+    when_numba_loads(lambda: _register_jitable(fn, inline="always"))
+    return fn
 
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
@@ -121,10 +189,38 @@ def invalidate_if_sources_changed(dispatcher: Any, digest: str) -> bool:
     return True
 
 
+class _LazyKernel:
+    """numba's dispatcher of one function, made on the first call or attribute access."""
+
+    def __init__(self, fn: Callable[..., Any], options: dict[str, Any]) -> None:
+        self._fn = fn
+        self._options = options
+        self._dispatcher: Any = None
+        self.__wrapped__ = fn
+        self.__doc__ = fn.__doc__
+
+    def dispatcher(self) -> Any:
+        if self._dispatcher is None:
+            import numba  # the registrations of when_numba_loads run here if still pending
+
+            _run_pending()
+            d = numba.njit(cache=True, **self._options)(self._fn)
+            invalidate_if_sources_changed(d, package_source_digest())
+            self._dispatcher = d
+        return self._dispatcher
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        return self.dispatcher()(*args, **kwargs)
+
+    def __getattr__(self, name: str) -> Any:  # py_func, signatures, stats, _cache, ...
+        if name.startswith("__") or name in ("_fn", "_options", "_dispatcher"):
+            raise AttributeError(name)
+        return getattr(self.dispatcher(), name)
+
+
 def cached_kernel(fn: F, **options: Any) -> F:
     """``numba.njit(cache=True, **options)(fn)``, its cache keyed by the package's source as
     well (:func:`invalidate_if_sources_changed`): editing any function it compiles in rebuilds
-    it on the next call."""
-    dispatcher = numba.njit(cache=True, **options)(fn)
-    invalidate_if_sources_changed(dispatcher, package_source_digest())
-    return dispatcher  # type: ignore[no-any-return]
+    it on the next call. The dispatcher is made on the first call (which imports numba), so
+    importing a module that defines kernels costs nothing until one runs."""
+    return _LazyKernel(fn, options)  # type: ignore[return-value]

@@ -31,7 +31,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba.extending import overload
+
+from azimuthsim.jit import when_numba_loads
 
 # Cephes tanh.c coefficients, |x| < 0.625 (Moshier, Cephes Mathematical Library).
 _P0, _P1, _P2 = -9.64399179425052238628e-1, -9.92877231001918586564e1, -1.61468768441708447952e3
@@ -84,6 +85,14 @@ def tanh(x: float) -> float:
     return math.tanh(x)
 
 
-@overload(tanh, inline="always")
 def _tanh_in_numba(x: float) -> object:
     return tanh_poly
+
+
+def _register_tanh() -> None:
+    from numba.extending import overload
+
+    overload(tanh, inline="always")(_tanh_in_numba)
+
+
+when_numba_loads(_register_tanh)  # at once if numba is imported, else right after its import

@@ -13,7 +13,14 @@ with 16 significant digits (not always the same double). After pythonfmu has bui
   the two inputs for the controller (its outputs are sampled from the inputs at each
   communication point).
 
-The archive is then written atomically (``azimuthsim.io``).
+Beside each FMU, :func:`osp_model_description` writes ``<Name>_OspModelDescription.xml`` (OSP
+Interface Specification 1.0, namespace :data:`~azimuthsim.fmu.variables.OSP_MODEL_DESCRIPTION_NS`):
+the same ``UnitDefinitions`` and the variable groups of ``variables.py``, so that OSP's grouped
+connections (``VariableGroupConnection``, as in OSP's dp-ship demo case) work. libcosim reads it
+when it loads an ``OspSystemStructure.xml``: for a simulator whose source is ``X.fmu`` it looks
+for ``X_OspModelDescription.xml`` in the same folder.
+
+The archive and that file are written atomically and together (``azimuthsim.io``).
 """
 
 from __future__ import annotations
@@ -32,11 +39,16 @@ import azimuthsim
 from azimuthsim import io
 from azimuthsim.errors import InputError
 from azimuthsim.fmu.variables import (
+    CONTROLLER_OSP_GROUPS,
     CONTROLLER_VARIABLES,
     DIMENSIONLESS,
+    OSP_MODEL_DESCRIPTION_NS,
+    THRUSTER_OSP_GROUPS,
     THRUSTER_VARIABLES,
     FmuVariable,
+    OspGroup,
     base_unit_exponents,
+    check_osp_groups,
 )
 from azimuthsim.params import SlewingParams, load_params, params_to_toml
 
@@ -47,10 +59,21 @@ _KINDS: dict[str, tuple[str, str, tuple[FmuVariable, ...]]] = {
     "thruster": ("AzimuthThruster", "azimuthsim_thruster", THRUSTER_VARIABLES),
     "controller": ("AzimuthController", "azimuthsim_controller", CONTROLLER_VARIABLES),
 }
+_OSP_GROUPS: dict[str, tuple[OspGroup, ...]] = {
+    "thruster": THRUSTER_OSP_GROUPS, "controller": CONTROLLER_OSP_GROUPS}
+
+OSP_MODEL_DESCRIPTION_SUFFIX = "_OspModelDescription.xml"
 
 
 def fmu_file_name(kind: FmuKind) -> str:
     return f"{_KINDS[kind][0]}.fmu"
+
+
+def osp_model_description_path(fmu: Path) -> Path:
+    """Where OSP tools look for an FMU's OspModelDescription: for ``X.fmu``,
+    ``X_OspModelDescription.xml`` in the same folder."""
+    fmu = Path(fmu)
+    return fmu.with_name(fmu.stem + OSP_MODEL_DESCRIPTION_SUFFIX)
 
 
 def build_thruster_fmu(params: SlewingParams | str | Path, out_dir: Path) -> Path:
@@ -64,7 +87,8 @@ def build_controller_fmu(params: SlewingParams | str | Path, out_dir: Path) -> P
 
 
 def build_fmu(kind: FmuKind, params: SlewingParams | str | Path, out_dir: Path) -> Path:
-    """Build one FMU; the parameter set becomes its start values (resources/ holds a copy)."""
+    """Build one FMU and its ``<Name>_OspModelDescription.xml`` beside it; the parameter set
+    becomes its start values (resources/ holds a copy). Returns the FMU's path."""
     from pythonfmu import FmuBuilder
 
     if not FmuBuilder.has_binary():
@@ -104,7 +128,10 @@ def build_fmu(kind: FmuKind, params: SlewingParams | str | Path, out_dir: Path) 
             importlib.invalidate_caches()
         data = _complete_archive(Path(built), variables, p, feedthrough=kind == "controller")
     target = out_dir / fmu_file_name(kind)
-    io.write_bytes(target, data)
+    osp = osp_model_description(kind)
+    with io.atomic_files(target, osp_model_description_path(target)) as (fmu_tmp, osp_tmp):
+        fmu_tmp.write_bytes(data)
+        osp_tmp.write_bytes(osp)
     return target
 
 
@@ -143,10 +170,7 @@ def complete_model_description(xml: bytes, variables: tuple[FmuVariable, ...],
         if v.name == "healthy_motors":
             typ.set("min", "1")
             typ.set("max", str(p.motor.motors_installed))
-    units = ET.Element("UnitDefinitions")
-    for name, exps in sorted(used_units.items()):
-        unit = ET.SubElement(units, "Unit", {"name": name})
-        ET.SubElement(unit, "BaseUnit", {k: str(e) for k, e in exps.items()})
+    units = unit_definitions(used_units)
     cosim = root.find("CoSimulation")
     assert cosim is not None
     root.insert(list(root).index(cosim) + 1, units)
@@ -166,3 +190,45 @@ def complete_model_description(xml: bytes, variables: tuple[FmuVariable, ...],
     ET.indent(root)
     return bytes(ET.tostring(root, encoding="UTF-8", xml_declaration=True))
 
+
+
+def unit_definitions(units: dict[str, dict[str, int]]) -> ET.Element:
+    """FMI 2.0 ``UnitDefinitions`` (also OSP-IS's): one ``Unit`` per name, its ``BaseUnit``
+    with the SI base-unit exponents that are not zero (FMI's default is 0)."""
+    el = ET.Element("UnitDefinitions")
+    for name, exps in sorted(units.items()):
+        unit = ET.SubElement(el, "Unit", {"name": name})
+        ET.SubElement(unit, "BaseUnit", {k: str(e) for k, e in exps.items()})
+    return el
+
+
+def osp_model_description(kind: FmuKind) -> bytes:
+    """The FMU's ``OspModelDescription.xml`` (OSP-IS 1.0): units and variable groups.
+
+    Structure as OSP-IS 1.0 (``OspModelDescription-1.0.0.xsd`` in open-simulation-platform/
+    osp-validator) and OSP's own files (dp-ship's ``OSOM_OspModelDescription.xml`` and
+    ``ThMPC_OspModelDescription.xml`` in open-simulation-platform/demo-cases): the root with
+    ``version="1.0"``, ``UnitDefinitions`` (FMI 2.0 units), ``VariableGroups`` with typed groups
+    (``AngularDisplacement``, ...) and ``Generic`` ones, each ``Variable`` naming an FMU
+    variable (``ref``) and its unit (the name used in modelDescription.xml, defined here too).
+    """
+    _, _, variables = _KINDS[kind]
+    groups = _OSP_GROUPS[kind]
+    check_osp_groups(groups, variables)
+    by_name = {v.name: v for v in variables}
+    root = ET.Element("OspModelDescription", {"xmlns": OSP_MODEL_DESCRIPTION_NS,
+                                              "version": "1.0"})
+    root.append(ET.Comment(
+        f" {fmu_file_name(kind)}: OSP-IS variable groups, written by azimuthsim "
+        f"{azimuthsim.__version__} (azimuthsim.fmu.build; docs/fmu.md) "))
+    used = {by_name[n].unit for g in groups for n in g.variables} - {DIMENSIONLESS}
+    root.append(unit_definitions({u: base_unit_exponents(u) for u in used}))
+    groups_el = ET.SubElement(root, "VariableGroups")
+    for g in groups:
+        group_el = ET.SubElement(groups_el, g.kind, {"name": g.name})
+        for n in g.variables:
+            unit = by_name[n].unit
+            ET.SubElement(group_el, "Variable",
+                          {"ref": n} if unit == DIMENSIONLESS else {"ref": n, "unit": unit})
+    ET.indent(root)
+    return bytes(ET.tostring(root, encoding="UTF-8", xml_declaration=True))

@@ -26,7 +26,7 @@ OutOpt = Annotated[
 
 
 def _build(kind: str, params: str, out: Path) -> None:
-    from azimuthsim.fmu.build import build_fmu
+    from azimuthsim.fmu.build import build_fmu, osp_model_description_path
     from azimuthsim.fmu.variables import CONTROLLER_VARIABLES, THRUSTER_VARIABLES
     from azimuthsim.params import load_params
 
@@ -37,8 +37,9 @@ def _build(kind: str, params: str, out: Path) -> None:
     count = {c: sum(v.causality == c for v in variables) for c in ("parameter", "input", "output")}
     typer.echo(
         f"wrote {path} (parameter set {p.name}: {count['parameter']} parameters, "
-        f"{count['input']} inputs, {count['output']} outputs); the host needs a Python with "
-        "azimuthsim installed, see docs/fmu.md"
+        f"{count['input']} inputs, {count['output']} outputs) and its OSP variable groups "
+        f"{osp_model_description_path(path).name}; the host needs a Python with azimuthsim "
+        "installed, see docs/fmu.md"
     )
 
 

@@ -7,7 +7,9 @@ description and allowed range come from the field's metadata (``params/schema.py
 here repeats a value. The FMU-only variables (periods, inputs, outputs) are listed once below.
 
 The same tables drive the pythonfmu registration (``slaves.py``), the units written into
-``modelDescription.xml`` (``build.py``) and the variables table of ``docs/fmu.md``.
+``modelDescription.xml`` (``build.py``) and the variables table of ``docs/fmu.md``; the OSP-IS
+variable groups of ``<Name>_OspModelDescription.xml`` (:data:`THRUSTER_OSP_GROUPS`,
+:data:`CONTROLLER_OSP_GROUPS`) name their variables from them.
 """
 
 from __future__ import annotations
@@ -80,7 +82,8 @@ THRUSTER_VARIABLES: tuple[FmuVariable, ...] = (
     FmuVariable(
         "outer_period_s", "real", "parameter", "s",
         "outer-loop period T_out used when external_outer_loop is false (a whole multiple of "
-        "inner_period_s)"),
+        "inner_period_s): the outer loop samples azimuth_setpoint_rad only at the ticks k "
+        "T_out from the start time"),
     FmuVariable("initial_azimuth_rad", "real", "parameter", "rad",
                 "azimuth theta_t at the start time, plant at rest"),
     OPTIMIZE,
@@ -90,7 +93,10 @@ THRUSTER_VARIABLES: tuple[FmuVariable, ...] = (
         "motor_angle_target_rad, kp_rad_per_rad, kd_rad_s_per_rad are used; false: the outer "
         "loop (eqs. 13, 10, 14, 12) runs inside on azimuth_setpoint_rad every outer_period_s"),
     FmuVariable("azimuth_setpoint_rad", "real", "input", "rad",
-                "azimuth setpoint theta_d (internal outer loop only)"),
+                "azimuth setpoint theta_d (internal outer loop only): sampled only at the "
+                "outer ticks, the start time + k outer_period_s (whole seconds for 1 s); a "
+                "value set between two ticks acts from the next one; unused when "
+                "external_outer_loop is true"),
     FmuVariable("load_torque_Nm", "real", "input", "N*m",
                 "load torque T_L at the motor shaft (eq. 6), held over each inner period"),
     FmuVariable("healthy_motors", "integer", "input", DIMENSIONLESS,
@@ -122,7 +128,9 @@ CONTROLLER_VARIABLES: tuple[FmuVariable, ...] = (
         "outer-loop period T_out: the controller samples its inputs at each communication "
         "point; every communication step must be a whole multiple of it"),
     OPTIMIZE,
-    FmuVariable("azimuth_setpoint_rad", "real", "input", "rad", "azimuth setpoint theta_d"),
+    FmuVariable("azimuth_setpoint_rad", "real", "input", "rad",
+                "azimuth setpoint theta_d, sampled at each communication point of the "
+                "controller (its steps are whole multiples of outer_period_s)"),
     FmuVariable("motor_angle_rad", "real", "input", "rad",
                 "measured motor angle theta_M (the thruster's output)"),
     FmuVariable("motor_angle_target_rad", "real", "output", "rad",
@@ -138,6 +146,96 @@ CONTROLLER_VARIABLES: tuple[FmuVariable, ...] = (
 
 def outputs(variables: tuple[FmuVariable, ...]) -> tuple[FmuVariable, ...]:
     return tuple(v for v in variables if v.causality == "output")
+
+
+# --------------------------------------------------------------------------- OSP-IS groups
+
+OSP_MODEL_DESCRIPTION_NS = "https://open-simulation-platform.com/OspModelDescription/1.0.0"
+"""Namespace of OSP-IS 1.0 (``OspModelDescription-1.0.0.xsd`` of open-simulation-platform/
+osp-validator; the one OSP's dp-ship demo case files use)."""
+
+OSP_GROUP_ORDER = ("Generic", "Force", "Torque", "Voltage", "Pressure", "LinearVelocity",
+                   "AngularVelocity", "Current", "VolumeFlowRate", "LinearDisplacement",
+                   "AngularDisplacement")
+"""The group types used here, in the order OSP-IS 1.0's ``VariableGroupsType`` sequence wants
+them (an ``xs:sequence``: the elements must come in this order). A typed group holds one to
+three Variables (``maxOccurs="3"``); a Generic any number."""
+
+OSP_TYPED_GROUP_MAX_VARIABLES = 3
+
+
+@dataclass(frozen=True, slots=True)
+class OspGroup:
+    """One OSP-IS variable group: its type (the XML element), name and variables, in order.
+
+    libcosim connects two groups of a ``VariableGroupConnection`` variable by variable in this
+    order, so groups meant to be connected list corresponding variables in the same order."""
+
+    kind: str
+    name: str
+    variables: tuple[str, ...]
+
+
+def _group(kind: str, name: str, *variables: str) -> OspGroup:
+    return OspGroup(kind, name, variables)
+
+
+# the outer loop's command, in the same order on both FMUs (controller outputs -> thruster inputs)
+_OUTER_COMMAND = ("motor_angle_target_rad", "kp_rad_per_rad", "kd_rad_s_per_rad")
+
+THRUSTER_OSP_GROUPS: tuple[OspGroup, ...] = (
+    _group("Generic", "outerLoopCommand", *_OUTER_COMMAND),
+    _group("Torque", "loadTorque", "load_torque_Nm"),
+    _group("Torque", "motorTorque", "motor_torque_Nm"),
+    _group("Pressure", "loadPressure", "pressure_Pa"),
+    _group("AngularVelocity", "slewRate", "slew_rate_rad_per_s"),
+    _group("AngularVelocity", "motorSpeed", "motor_speed_rad_per_s"),
+    _group("VolumeFlowRate", "pumpFlow", "pump_flow_m3_per_s"),
+    _group("AngularDisplacement", "azimuthAngleCommand", "azimuth_setpoint_rad"),
+    _group("AngularDisplacement", "azimuthAngle", "azimuth_rad"),
+    _group("AngularDisplacement", "motorAngle", "motor_angle_rad"),
+    _group("AngularDisplacement", "swashAngle", "swash_angle_rad"),
+)
+"""The thruster's groups: azimuthAngleCommand (the setpoint, input) and azimuthAngle (the
+actual azimuth, output) as in dp-ship's ``azimuthAngleCommand`` -> ``azimuthAngle``; the outer
+loop's command and the motor angle for AzimuthController.fmu; the loads and hydraulic outputs."""
+
+CONTROLLER_OSP_GROUPS: tuple[OspGroup, ...] = (
+    _group("Generic", "outerLoopCommand", *_OUTER_COMMAND),
+    _group("AngularDisplacement", "azimuthAngleCommand", "azimuth_setpoint_rad"),
+    _group("AngularDisplacement", "motorAngle", "motor_angle_rad"),
+    _group("AngularDisplacement", "azimuthRotation", "delta_beta_rad"),
+)
+"""The controller's groups: the same names as the thruster's for the two links of the pair
+(controller outerLoopCommand -> thruster outerLoopCommand, thruster motorAngle -> controller
+motorAngle) and azimuthAngleCommand for the setpoint."""
+
+
+def check_osp_groups(groups: tuple[OspGroup, ...], variables: tuple[FmuVariable, ...]) -> None:
+    """Raises ValueError unless ``groups`` make a valid OSP-IS 1.0 VariableGroups element for an
+    FMU with ``variables``: known types in schema order, unique names, typed groups of one to
+    three variables, every variable a Real of the FMU, all of one causality."""
+    by_name = {v.name: v for v in variables}
+    order = [OSP_GROUP_ORDER.index(g.kind) if g.kind in OSP_GROUP_ORDER else -1 for g in groups]
+    if -1 in order:
+        raise ValueError(f"unknown OSP-IS group type in {[g.kind for g in groups]}")
+    if order != sorted(order):
+        raise ValueError("OSP-IS groups out of the schema's order")
+    if len({g.name for g in groups}) != len(groups):
+        raise ValueError("OSP-IS group names must be unique")
+    for g in groups:
+        if not g.variables or (g.kind != "Generic"
+                               and len(g.variables) > OSP_TYPED_GROUP_MAX_VARIABLES):
+            raise ValueError(f"OSP-IS group {g.name} ({g.kind}) holds {len(g.variables)} "
+                             "variables")
+        missing = [n for n in g.variables if n not in by_name]
+        if missing:
+            raise ValueError(f"OSP-IS group {g.name}: no FMU variable {missing}")
+        if {by_name[n].causality for n in g.variables} - {"input"} and {
+                by_name[n].causality for n in g.variables} - {"output"}:
+            raise ValueError(f"OSP-IS group {g.name} mixes causalities or holds a parameter")
+        if any(by_name[n].kind != "real" for n in g.variables):
+            raise ValueError(f"OSP-IS group {g.name} holds a variable that is not a Real")
 
 
 # --------------------------------------------------------------------------- units

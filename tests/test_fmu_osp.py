@@ -1,0 +1,237 @@
+"""OSP-ready FMUs: ``<Name>_OspModelDescription.xml`` beside each FMU (OSP-IS 1.0 variable
+groups and units), libcosim running a structure wired by ``VariableGroupConnection`` only, and
+an FMU instance that imports no heavy package (numba, scipy, matplotlib, ...).
+
+Structure of the file: OSP-IS 1.0 (``OspModelDescription-1.0.0.xsd``,
+open-simulation-platform/osp-validator) as OSP's dp-ship demo case writes it
+(open-simulation-platform/demo-cases ``dp-ship/OSOM_OspModelDescription.xml``); libcosim's
+reading of it: ``src/cosim/osp_config_parser.cpp`` (groups by name, variables by ``ref``,
+connected one by one in order).
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import textwrap
+import xml.etree.ElementTree as ET
+import zipfile
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from azimuthsim.cli import app
+from azimuthsim.cosim.scheduler import simulate_step
+from azimuthsim.fmu import hosts
+from azimuthsim.fmu.build import (
+    build_controller_fmu,
+    build_thruster_fmu,
+    osp_model_description,
+    osp_model_description_path,
+)
+from azimuthsim.fmu.variables import (
+    CONTROLLER_OSP_GROUPS,
+    CONTROLLER_VARIABLES,
+    OSP_GROUP_ORDER,
+    OSP_MODEL_DESCRIPTION_NS,
+    THRUSTER_OSP_GROUPS,
+    THRUSTER_VARIABLES,
+    OspGroup,
+    base_unit_exponents,
+    check_osp_groups,
+)
+from azimuthsim.params import load_params
+
+ROOT = Path(__file__).resolve().parents[1]
+STRUCTURE = ROOT / "examples" / "osp" / "OspSystemStructure.xml"
+OSP_NS = {"o": OSP_MODEL_DESCRIPTION_NS}
+SS_NS = "http://opensimulationplatform.com/MSMI/OSPSystemStructure"
+EXACT_DEG = 1e-9  # as tests/test_fmu_hosts.py: 5 orders above the rounding seen (4e-14 deg)
+DURATION_S = 20.0  # the 180 deg step switches gains at 14 s / 15 s (docs/fmu.md): inside
+HEAVY = ("numba", "llvmlite", "scipy", "matplotlib", "control", "pyarrow", "dask",
+         "distributed", "pandas", "typer")
+
+
+@pytest.fixture(scope="module")
+def fmu_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("osp-groups")
+    build_thruster_fmu("fs3510-paper", out)
+    build_controller_fmu("fs3510-paper", out)
+    return out
+
+
+def _md(fmu: Path) -> ET.Element:
+    with zipfile.ZipFile(fmu) as z:
+        return ET.fromstring(z.read("modelDescription.xml"))
+
+
+def _osp(path: Path) -> ET.Element:
+    return ET.parse(path).getroot()
+
+
+@pytest.mark.parametrize("name", ["AzimuthThruster", "AzimuthController"])
+def test_build_writes_an_osp_model_description_whose_names_and_units_are_the_fmus(
+        fmu_dir: Path, name: str) -> None:
+    fmu = fmu_dir / f"{name}.fmu"
+    osp_path = fmu_dir / f"{name}_OspModelDescription.xml"
+    assert osp_model_description_path(fmu) == osp_path and osp_path.is_file()
+    root = _osp(osp_path)
+    assert root.tag == f"{{{OSP_MODEL_DESCRIPTION_NS}}}OspModelDescription"
+    assert root.get("version") == "1.0"  # fixed="1.0" in the schema
+    assert [c.tag.split("}")[1] for c in root] == ["UnitDefinitions", "VariableGroups"]
+    md = _md(fmu)
+    md_vars = {str(sv.get("name")): sv for sv in md.findall("./ModelVariables/ScalarVariable")}
+    md_units = {str(u.get("name")): dict(u[0].attrib) for u in md.findall("./UnitDefinitions/Unit")}
+    osp_units = {str(u.get("name")): {k: int(v) for k, v in u[0].attrib.items()}
+                 for u in root.findall("./o:UnitDefinitions/o:Unit", OSP_NS)}
+    refs = root.findall("./o:VariableGroups//o:Variable", OSP_NS)
+    assert refs
+    for var in refs:
+        ref, unit = str(var.get("ref")), var.get("unit")
+        assert ref in md_vars, ref  # OSP-IS: "must match exactly"
+        typ = md_vars[ref][0]
+        assert typ.tag == "Real"
+        assert unit == typ.get("unit"), ref  # the unit modelDescription.xml declares
+        assert unit in osp_units  # ... and declared here too, with the same exponents
+        assert osp_units[unit] == {k: int(v) for k, v in md_units[unit].items()}
+        assert osp_units[unit] == base_unit_exponents(unit)
+    assert set(osp_units) == {v.get("unit") for v in refs}  # no unit left unused
+
+
+def test_the_groups_follow_the_schema_order_and_sizes(fmu_dir: Path) -> None:
+    """OSP-IS 1.0's VariableGroupsType is an xs:sequence (types in a fixed order) and each typed
+    group holds one to three Variables; group names are unique."""
+    for name in ("AzimuthThruster", "AzimuthController"):
+        groups = list(_osp(fmu_dir / f"{name}_OspModelDescription.xml").find(
+            "./o:VariableGroups", OSP_NS) or [])
+        kinds = [g.tag.split("}")[1] for g in groups]
+        assert [OSP_GROUP_ORDER.index(k) for k in kinds] == sorted(
+            OSP_GROUP_ORDER.index(k) for k in kinds)
+        names = [g.get("name") for g in groups]
+        assert len(set(names)) == len(names)
+        for g, kind in zip(groups, kinds, strict=True):
+            assert 1 <= len(g) <= (10**9 if kind == "Generic" else 3)
+            assert all(v.tag.split("}")[1] == "Variable" for v in g)
+
+
+def test_the_azimuth_groups_are_dp_ships_command_and_actual_angle() -> None:
+    """dp-ship connects ``azimuthAngleCommand`` (AngularDisplacement) to ``azimuthAngle``."""
+    root = ET.fromstring(osp_model_description("thruster"))
+    by_name = {g.get("name"): g for g in root.find("./o:VariableGroups", OSP_NS) or []}
+    for group, ref, causality in (("azimuthAngleCommand", "azimuth_setpoint_rad", "input"),
+                                  ("azimuthAngle", "azimuth_rad", "output")):
+        el = by_name[group]
+        assert el.tag == f"{{{OSP_MODEL_DESCRIPTION_NS}}}AngularDisplacement"
+        assert [(v.get("ref"), v.get("unit")) for v in el] == [(ref, "rad")]
+        assert {v.name: v.causality for v in THRUSTER_VARIABLES}[ref] == causality
+
+
+def test_the_group_checker_refuses_what_the_schema_or_libcosim_would() -> None:
+    good = THRUSTER_OSP_GROUPS
+    check_osp_groups(good, THRUSTER_VARIABLES)
+    check_osp_groups(CONTROLLER_OSP_GROUPS, CONTROLLER_VARIABLES)
+    bad = {
+        "order": (good[-1], good[0]),
+        "duplicate name": (good[0], replace(good[1], name=good[0].name)),
+        "four in a typed group": (OspGroup("AngularDisplacement", "x", (
+            "azimuth_rad", "motor_angle_rad", "swash_angle_rad", "azimuth_rad")),),
+        "unknown variable": (OspGroup("Torque", "x", ("no_such_Nm",)),),
+        "a parameter": (OspGroup("Generic", "x", ("inner_period_s",)),),
+        "mixed causality": (OspGroup("Generic", "x", ("azimuth_rad", "load_torque_Nm")),),
+        "not a Real": (OspGroup("Generic", "x", ("healthy_motors",)),),
+        "unknown type": (OspGroup("Angle", "x", ("azimuth_rad",)),),
+    }
+    for case, groups in bad.items():
+        with pytest.raises(ValueError):
+            check_osp_groups(groups, THRUSTER_VARIABLES)
+            pytest.fail(case)
+
+
+def _grouped_structure(folder: Path) -> Path:
+    """examples/osp/OspSystemStructure.xml (same case) with its four VariableConnections
+    replaced by two VariableGroupConnections."""
+    ET.register_namespace("", SS_NS)
+    tree = ET.parse(STRUCTURE)
+    connections = tree.getroot().find(f"{{{SS_NS}}}Connections")
+    assert connections is not None
+    for child in list(connections):
+        connections.remove(child)
+    for a, b, group_a, group_b in (("thruster", "controller", "motorAngle", "motorAngle"),
+                                   ("controller", "thruster", "outerLoopCommand",
+                                    "outerLoopCommand")):
+        conn = ET.SubElement(connections, f"{{{SS_NS}}}VariableGroupConnection")
+        ET.SubElement(conn, f"{{{SS_NS}}}VariableGroup", {"simulator": a, "name": group_a})
+        ET.SubElement(conn, f"{{{SS_NS}}}VariableGroup", {"simulator": b, "name": group_b})
+    path = folder / "OspSystemStructure.xml"
+    tree.write(path, encoding="utf-8", xml_declaration=True)
+    return path
+
+
+def test_libcosim_runs_the_pair_wired_by_variable_group_connections(fmu_dir: Path) -> None:
+    """Grouped links are the four scalar links: the run is the native run with libcosim's
+    one-period command delay (docs/fmu.md), to the last bit. A group with K_P and K_D swapped,
+    or a link missing, changes the run by degrees (far above EXACT_DEG)."""
+    structure = _grouped_structure(fmu_dir)
+    osp = hosts.run_osp(structure, duration_s=DURATION_S)
+    case = hosts.native_scenario(structure, DURATION_S,
+                                 command_delay_periods=hosts.LIBCOSIM_COMMAND_DELAY_PERIODS)
+    native = simulate_step(load_params("fs3510-paper"), case)
+    assert osp.time_s.size == native.time_s.size
+    assert hosts.max_azimuth_difference_deg(osp, native) <= EXACT_DEG
+    assert math.degrees(float(osp.outputs["azimuth_rad"][-1])) > 150.0  # it turned (166 deg)
+
+
+def test_libcosim_needs_the_osp_model_description_for_group_connections(
+        fmu_dir: Path, tmp_path: Path) -> None:
+    """Without the file beside the FMU libcosim cannot resolve the groups: the file is used."""
+    for fmu in ("AzimuthThruster.fmu", "AzimuthController.fmu"):
+        (tmp_path / fmu).write_bytes((fmu_dir / fmu).read_bytes())
+    structure = _grouped_structure(tmp_path)
+    with pytest.raises(hosts.FmuHostError, match="extended model description"):
+        hosts.run_osp(structure, duration_s=1.0)
+
+
+def test_fmu_build_cli_writes_the_osp_model_description(tmp_path: Path) -> None:
+    res = CliRunner().invoke(app, ["fmu", "build-controller", "--params", "fs3510-paper",
+                                   "--out", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    assert "AzimuthController_OspModelDescription.xml" in res.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "AzimuthController.fmu", "AzimuthController_OspModelDescription.xml"]
+
+
+def _modules_after(code: str) -> list[str]:
+    probe = (f"import sys\n{code}\n"
+             f"print(','.join(m for m in {HEAVY!r} if m in sys.modules))\n")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         check=True, timeout=120)
+    return [m for m in out.stdout.strip().split(",") if m]
+
+
+def test_the_slave_module_imports_no_heavy_package() -> None:
+    """What an FMU instance imports (pythonfmu's entry module imports this module): numpy and
+    the Python path of the model, not numba (0.25 s), scipy, plotting or the CLI."""
+    assert _modules_after("import azimuthsim.fmu.slaves") == []
+
+
+def test_numba_code_still_sees_every_jitable_function_once_numba_is_imported() -> None:
+    """numba is imported lazily (azimuthsim.jit): importing the kernels does not load it, and a
+    user's njit function calling an element function compiles once numba is imported later
+    (the compiled engines against the Python ones: tests/test_kernels.py)."""
+    code = textwrap.dedent("""
+        import math
+        import azimuthsim.slewing.kernels
+        from azimuthsim.slewing.gear import motor_angle_from_azimuth
+        from azimuthsim.mathfn import tanh, tanh_poly
+        assert "numba" not in sys.modules
+        import numba
+        f = numba.njit(lambda a: motor_angle_from_azimuth(a, 10.0))
+        assert f(0.5) == 5.0
+        g = numba.njit(lambda x: tanh(x))
+        assert g(0.3) == tanh_poly(0.3)  # the overload of mathfn, not math.tanh
+    """)
+    assert "numba" in _modules_after(code)
+
