@@ -20,6 +20,7 @@ import zipfile
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
@@ -42,6 +43,7 @@ from azimuthsim.fmu.variables import (
     OspGroup,
     base_unit_exponents,
     check_osp_groups,
+    osp_groups_markdown,
 )
 from azimuthsim.params import load_params
 
@@ -150,31 +152,41 @@ def test_the_group_checker_refuses_what_the_schema_or_libcosim_would() -> None:
             pytest.fail(case)
 
 
-def _grouped_structure(folder: Path) -> Path:
+def _grouped_structure(folder: Path, *, mixed: bool = False) -> Path:
     """examples/osp/OspSystemStructure.xml (same case) with its four VariableConnections
-    replaced by two VariableGroupConnections."""
+    replaced by two VariableGroupConnections (``mixed``: the motor angle's stays scalar, as
+    when the thruster goes into a structure whose other FMUs have no groups)."""
     ET.register_namespace("", SS_NS)
     tree = ET.parse(STRUCTURE)
     connections = tree.getroot().find(f"{{{SS_NS}}}Connections")
     assert connections is not None
     for child in list(connections):
-        connections.remove(child)
-    for a, b, group_a, group_b in (("thruster", "controller", "motorAngle", "motorAngle"),
-                                   ("controller", "thruster", "outerLoopCommand",
-                                    "outerLoopCommand")):
+        if not (mixed and child.find(f"{{{SS_NS}}}Variable[@name='motor_angle_rad']")
+                is not None):
+            connections.remove(child)
+    links = [("controller", "thruster", "outerLoopCommand", "outerLoopCommand")]
+    if not mixed:
+        links.append(("thruster", "controller", "motorAngle", "motorAngle"))
+    for a, b, group_a, group_b in links:
         conn = ET.SubElement(connections, f"{{{SS_NS}}}VariableGroupConnection")
         ET.SubElement(conn, f"{{{SS_NS}}}VariableGroup", {"simulator": a, "name": group_a})
         ET.SubElement(conn, f"{{{SS_NS}}}VariableGroup", {"simulator": b, "name": group_b})
+    assert len(connections) == 2
     path = folder / "OspSystemStructure.xml"
     tree.write(path, encoding="utf-8", xml_declaration=True)
     return path
 
 
-def test_libcosim_runs_the_pair_wired_by_variable_group_connections(fmu_dir: Path) -> None:
+@pytest.mark.parametrize("mixed", [False, True], ids=["groups only", "groups and scalars"])
+def test_libcosim_runs_the_pair_wired_by_variable_group_connections(
+        fmu_dir: Path, tmp_path: Path, mixed: bool) -> None:
     """Grouped links are the four scalar links: the run is the native run with libcosim's
     one-period command delay (docs/fmu.md), to the last bit. A group with K_P and K_D swapped,
     or a link missing, changes the run by degrees (far above EXACT_DEG)."""
-    structure = _grouped_structure(fmu_dir)
+    for fmu in fmu_dir.iterdir():
+        if fmu.suffix in (".fmu", ".xml"):
+            (tmp_path / fmu.name).write_bytes(fmu.read_bytes())
+    structure = _grouped_structure(tmp_path, mixed=mixed)
     osp = hosts.run_osp(structure, duration_s=DURATION_S)
     case = hosts.native_scenario(structure, DURATION_S,
                                  command_delay_periods=hosts.LIBCOSIM_COMMAND_DELAY_PERIODS)
@@ -235,3 +247,77 @@ def test_numba_code_still_sees_every_jitable_function_once_numba_is_imported() -
     """)
     assert "numba" in _modules_after(code)
 
+
+
+LEADER_FOLLOWER = f"""<?xml version="1.0" encoding="utf-8"?>
+<OspSystemStructure xmlns="{SS_NS}" version="0.1">
+    <StartTime>0.0</StartTime>
+    <BaseStepSize>0.025</BaseStepSize>
+    <Algorithm>fixedStep</Algorithm>
+    <Simulators>
+        <Simulator name="leader" source="AzimuthThruster.fmu" stepSize="0.025">
+            <InitialValues>
+                <InitialValue variable="inner_period_s"><Real value="0.005"/></InitialValue>
+                <InitialValue variable="azimuth_setpoint_rad">
+                    <Real value="1.5707963267948966"/>
+                </InitialValue>
+            </InitialValues>
+        </Simulator>
+        <Simulator name="follower" source="AzimuthThruster.fmu" stepSize="0.025">
+            <InitialValues>
+                <InitialValue variable="inner_period_s"><Real value="0.005"/></InitialValue>
+            </InitialValues>
+        </Simulator>
+    </Simulators>
+    <Connections>
+        <VariableGroupConnection>
+            <VariableGroup simulator="leader" name="azimuthAngle"/>
+            <VariableGroup simulator="follower" name="azimuthAngleCommand"/>
+        </VariableGroupConnection>
+    </Connections>
+</OspSystemStructure>
+"""
+"""docs/fmu.md's recipe on a host step that is no multiple of 0.01 s (0.025 s: inner_period_s
+0.005 s, 5 ticks a step; outer_period_s 1 s = 200 ticks stays), two thrusters wired by their
+azimuthAngle -> azimuthAngleCommand groups, both with the outer loop inside."""
+
+
+def test_two_thrusters_on_a_0_025_s_host_step_follow_the_recipes_sampling(
+        fmu_dir: Path) -> None:
+    """The leader is the native run at T_in = 0.005 s to the last bit. The follower's setpoint
+    is the leader's azimuth as libcosim hands it over (the value at each communication point,
+    set before the step from there) and, with the outer loop inside, is sampled only at whole
+    seconds: the follower equals ThrusterCore driven so, and stays at rest over [0, 1 s]."""
+    from azimuthsim.cosim.scheduler import StepScenario
+    from azimuthsim.fmu.core import ThrusterConfig, ThrusterCore, ThrusterInputs
+
+    step_s, duration_s = 0.025, 10.0
+    structure = fmu_dir / "LeaderFollower.xml"
+    structure.write_text(LEADER_FOLLOWER, "utf-8")
+    leader = hosts.run_osp(structure, duration_s=duration_s, thruster="leader")
+    follower = hosts.run_osp(structure, duration_s=duration_s, thruster="follower")
+    p = load_params("fs3510-paper")
+    native = simulate_step(p, StepScenario(target_rad=math.pi / 2, duration_s=duration_s,
+                                           inner_period_s=0.005))
+    assert hosts.max_azimuth_difference_deg(leader, native) <= EXACT_DEG
+
+    core = ThrusterCore(ThrusterConfig.create(
+        p, inner_period_s=0.005, outer_period_s=1.0, start_time_s=0.0,
+        initial_azimuth_rad=0.0, optimize=True, external_outer_loop=False))
+    expected = [core.outputs().azimuth_rad]
+    for k, theta_d in enumerate(leader.azimuth_rad[:-1]):
+        core.step(k * step_s, step_s, ThrusterInputs(float(theta_d), 0.0,
+                                                     p.motor.motors_installed, 0.0, 0.0, 0.0))
+        expected.append(core.outputs().azimuth_rad)
+    assert follower.time_s.size == len(expected)
+    assert max(abs(a - b) for a, b in zip(follower.azimuth_rad, expected, strict=True)) <= (
+        math.radians(EXACT_DEG))
+    at_rest = follower.time_s <= 1.0  # setpoint sampled at t = 0: the leader's 0 rad
+    assert np.all(follower.azimuth_rad[at_rest] == 0.0)
+    assert follower.azimuth_rad[-1] > math.radians(10.0)  # and then it follows (15.6 deg)
+
+
+def test_docs_list_the_groups_as_the_code_writes_them() -> None:
+    text = (ROOT / "docs" / "fmu.md").read_text("utf-8")
+    assert osp_groups_markdown(THRUSTER_OSP_GROUPS, THRUSTER_VARIABLES) in text
+    assert osp_groups_markdown(CONTROLLER_OSP_GROUPS, CONTROLLER_VARIABLES) in text

@@ -198,6 +198,9 @@ class _LazyKernel:
         self._dispatcher: Any = None
         self.__wrapped__ = fn
         self.__doc__ = fn.__doc__
+        self.__name__ = fn.__name__
+        self.__qualname__ = fn.__qualname__
+        self.__module__ = fn.__module__
 
     def dispatcher(self) -> Any:
         if self._dispatcher is None:

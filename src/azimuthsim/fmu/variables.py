@@ -94,8 +94,8 @@ THRUSTER_VARIABLES: tuple[FmuVariable, ...] = (
         "loop (eqs. 13, 10, 14, 12) runs inside on azimuth_setpoint_rad every outer_period_s"),
     FmuVariable("azimuth_setpoint_rad", "real", "input", "rad",
                 "azimuth setpoint theta_d (internal outer loop only): sampled only at the "
-                "outer ticks, the start time + k outer_period_s (whole seconds for 1 s); a "
-                "value set between two ticks acts from the next one; unused when "
+                "outer ticks, the start time + k outer_period_s (whole seconds for 1 s), and "
+                "held until the next; values set in between are not seen; unused when "
                 "external_outer_loop is true"),
     FmuVariable("load_torque_Nm", "real", "input", "N*m",
                 "load torque T_L at the motor shaft (eq. 6), held over each inner period"),
@@ -314,4 +314,17 @@ def markdown_table(variables: tuple[FmuVariable, ...]) -> str:
     for v in variables:
         text = v.description.replace("|", "\\|")
         lines.append(f"| `{v.name}` | {v.causality} | {v.kind} | {v.unit} | {text} |")
+    return "\n".join(lines) + "\n"
+
+
+def osp_groups_markdown(groups: tuple[OspGroup, ...], variables: tuple[FmuVariable, ...]) -> str:
+    """The OSP-IS groups table of docs/fmu.md (tests/test_fmu_osp.py checks the page has it)."""
+    by_name = {v.name: v for v in variables}
+    lines = ["| group | OSP-IS type | variables (in order) | causality | unit |",
+             "|---|---|---|---|---|"]
+    for g in groups:
+        names = ", ".join(f"`{n}`" for n in g.variables)
+        units = ", ".join(dict.fromkeys(by_name[n].unit for n in g.variables))
+        lines.append(f"| `{g.name}` | {g.kind} | {names} | {by_name[g.variables[0]].causality} "
+                     f"| {units} |")
     return "\n".join(lines) + "\n"
