@@ -321,3 +321,77 @@ def test_docs_list_the_groups_as_the_code_writes_them() -> None:
     text = (ROOT / "docs" / "fmu.md").read_text("utf-8")
     assert osp_groups_markdown(THRUSTER_OSP_GROUPS, THRUSTER_VARIABLES) in text
     assert osp_groups_markdown(CONTROLLER_OSP_GROUPS, CONTROLLER_VARIABLES) in text
+
+
+def _subset_schema() -> str:
+    """The part of OSP-IS 1.0's schema these files use, transcribed from
+    ``OspModelDescription-1.0.0.xsd`` (osp-validator) and FMI 2.0's ``fmi2Unit``: the root with
+    ``version`` fixed to 1.0, optional UnitDefinitions, VariableGroups as a sequence of the
+    group types in the schema's order, typed groups of one to three Variables, Generic groups
+    of Variables then nested groups."""
+    typed = OSP_GROUP_ORDER[1:]
+    group_seq = "".join(
+        f'<xs:element name="{k}" type="osp:{"generic" if k == "Generic" else "typed"}" '
+        'minOccurs="0" maxOccurs="unbounded"/>' for k in OSP_GROUP_ORDER)
+    exps = "".join(f'<xs:attribute name="{b}" type="xs:int"/>'
+                   for b in ("kg", "m", "s", "A", "K", "mol", "cd", "rad"))
+    return f"""<xs:schema xmlns:xs="http://www.w3.org/2001/XMLSchema"
+        xmlns:osp="{OSP_MODEL_DESCRIPTION_NS}" targetNamespace="{OSP_MODEL_DESCRIPTION_NS}"
+        elementFormDefault="qualified">
+      <xs:complexType name="variable">
+        <xs:attribute name="ref" type="xs:string" use="required"/>
+        <xs:attribute name="unit" type="xs:string"/>
+      </xs:complexType>
+      <xs:complexType name="typed">
+        <xs:sequence><xs:element name="Variable" type="osp:variable" maxOccurs="3"/></xs:sequence>
+        <xs:attribute name="name" type="xs:string" use="required"/>
+      </xs:complexType>
+      <xs:complexType name="generic">
+        <xs:sequence>
+          <xs:element name="Variable" type="osp:variable" minOccurs="0" maxOccurs="unbounded"/>
+          <xs:element name="Generic" type="osp:generic" minOccurs="0" maxOccurs="unbounded"/>
+          {"".join(f'<xs:element name="{k}" type="osp:typed" minOccurs="0" '
+                   'maxOccurs="unbounded"/>' for k in typed)}
+        </xs:sequence>
+        <xs:attribute name="name" type="xs:string" use="required"/>
+      </xs:complexType>
+      <xs:element name="OspModelDescription">
+        <xs:complexType>
+          <xs:sequence>
+            <xs:element name="UnitDefinitions" minOccurs="0"><xs:complexType><xs:sequence>
+              <xs:element name="Unit" minOccurs="0" maxOccurs="unbounded"><xs:complexType>
+                <xs:sequence><xs:element name="BaseUnit" minOccurs="0"><xs:complexType>
+                  {exps}
+                  <xs:attribute name="factor" type="xs:double"/>
+                  <xs:attribute name="offset" type="xs:double"/>
+                </xs:complexType></xs:element></xs:sequence>
+                <xs:attribute name="name" type="xs:normalizedString" use="required"/>
+              </xs:complexType></xs:element>
+            </xs:sequence></xs:complexType></xs:element>
+            <xs:element name="VariableGroups" minOccurs="0"><xs:complexType><xs:sequence>
+              {group_seq}
+            </xs:sequence></xs:complexType></xs:element>
+          </xs:sequence>
+          <xs:attribute name="version" type="xs:string" use="required" fixed="1.0"/>
+        </xs:complexType>
+      </xs:element>
+    </xs:schema>"""
+
+
+def test_the_files_are_valid_against_the_osp_is_schema_they_use() -> None:
+    etree = pytest.importorskip("lxml.etree")  # fmpy's dependency
+    schema = etree.XMLSchema(etree.fromstring(_subset_schema().encode()))
+    for kind in ("thruster", "controller"):
+        doc = etree.fromstring(osp_model_description(kind))
+        assert schema.validate(doc), schema.error_log
+    # and it can fail: two groups out of the schema's order, a typed group of four
+    doc = etree.fromstring(osp_model_description("thruster"))
+    groups = doc.find(f"{{{OSP_MODEL_DESCRIPTION_NS}}}VariableGroups")
+    groups.insert(0, groups[-1])
+    assert not schema.validate(doc)
+    doc = etree.fromstring(osp_model_description("controller"))
+    angle = doc.find(f".//{{{OSP_MODEL_DESCRIPTION_NS}}}AngularDisplacement")
+    for _ in range(3):
+        angle.append(etree.fromstring(f'<Variable xmlns="{OSP_MODEL_DESCRIPTION_NS}" '
+                                      'ref="delta_beta_rad"/>'))
+    assert not schema.validate(doc)
