@@ -231,8 +231,7 @@ def check_osp_groups(groups: tuple[OspGroup, ...], variables: tuple[FmuVariable,
         missing = [n for n in g.variables if n not in by_name]
         if missing:
             raise ValueError(f"OSP-IS group {g.name}: no FMU variable {missing}")
-        if {by_name[n].causality for n in g.variables} - {"input"} and {
-                by_name[n].causality for n in g.variables} - {"output"}:
+        if {by_name[n].causality for n in g.variables} not in ({"input"}, {"output"}):
             raise ValueError(f"OSP-IS group {g.name} mixes causalities or holds a parameter")
         if any(by_name[n].kind != "real" for n in g.variables):
             raise ValueError(f"OSP-IS group {g.name} holds a variable that is not a Real")
