@@ -18,8 +18,9 @@ wall time and real-time factor (compiled engine, the default), and the ratio of 
 engine to the readable one (dp.kernels.dp_segment run as Python) over 120 s. Allocation:
 median and p99 of the solve time per outer tick, replaying the generalized-force demands and
 actual azimuths of a recorded DP run through pinv, qp and qp-slew. CLI start-up:
-``azimuthsim --help`` and a short ``azimuthsim step`` as subprocesses (warm numba cache), best
-of 3.
+``azimuthsim --help``, a short ``azimuthsim step`` and a 60 s ``azimuthsim dp`` (with and
+without ``--no-plots``) as subprocesses (warm numba cache), best of 3, the dp run also as a
+ratio to ``--help`` (issue 13: a warm 60 s dp run within 1.5 s).
 
 Timing is wall-clock (time.perf_counter), best of ``repeats`` runs, all in this one process.
 """
@@ -154,12 +155,22 @@ def cli_benchmark(tmp: Path) -> dict[str, float]:
     exe = str(Path(sys.executable).with_name("azimuthsim"))
     step = [exe, "step", "--target-deg", "90", "--duration-s", "10", "--out",
             str(tmp / "bench_step.csv")]
-    subprocess.run(step, check=True, capture_output=True)  # warm caches
-    return {
+    # issue 13, item 7: a 60 s DP run, without and with its four figures
+    dp = [exe, "dp", "--scenario", "station-keeping", "--duration-s", "60", "--metrics-start-s",
+          "10", "--out", str(tmp / "bench_dp")]
+    for cmd in (step, dp):
+        subprocess.run(cmd, check=True, capture_output=True)  # warm caches
+    out = {
         "help_s": best_time(lambda: subprocess.run([exe, "--help"], check=True,
                                                    capture_output=True), 3),
         "step_s": best_time(lambda: subprocess.run(step, check=True, capture_output=True), 3),
+        "dp_60s_no_plots_s": best_time(lambda: subprocess.run(
+            [*dp, "--no-plots"], check=True, capture_output=True), 3),
+        "dp_60s_s": best_time(lambda: subprocess.run(dp, check=True, capture_output=True), 3),
     }
+    out["dp_60s_no_plots_over_help"] = out["dp_60s_no_plots_s"] / out["help_s"]
+    out["dp_60s_over_help"] = out["dp_60s_s"] / out["help_s"]
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -198,7 +209,10 @@ def main(argv: list[str] | None = None) -> int:
 
     with tempfile.TemporaryDirectory() as tmp:
         cli = cli_benchmark(Path(tmp))
-    print(f"CLI: azimuthsim --help {cli['help_s']:.3f} s, a 10 s step {cli['step_s']:.3f} s")
+    print(f"CLI: azimuthsim --help {cli['help_s']:.3f} s, a 10 s step {cli['step_s']:.3f} s; "
+          f"a 60 s dp --no-plots {cli['dp_60s_no_plots_s']:.3f} s "
+          f"({cli['dp_60s_no_plots_over_help']:.1f}x --help), with its figures "
+          f"{cli['dp_60s_s']:.3f} s ({cli['dp_60s_over_help']:.1f}x)")
     io.write_json(args.out, {
         "azimuthsim": __version__, "python": sys.version.split()[0],
         "machine": platform.machine(), "quick": args.quick, "slewing": rows, "batch": batch,

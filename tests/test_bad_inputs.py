@@ -25,6 +25,13 @@ SCENARIOS = Path(__file__).resolve().parents[1] / "src/azimuthsim/dp/scenarios"
 LONG = "x" * 300
 
 
+def _said(stderr: str) -> list[str]:
+    """The stderr lines of a run, the compile notice of a first compiled run aside (it comes
+    before any work and says nothing about the input)."""
+    return [ln for ln in stderr.splitlines()
+            if ln.strip() and not ln.startswith("azimuthsim: compiling")]
+
+
 def _run(args: list[str], cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess[str]:
     return subprocess.run([EXE, *args], cwd=cwd, capture_output=True, text=True,
                           timeout=timeout, env={**os.environ, "COLUMNS": "100"})
@@ -124,7 +131,7 @@ CASES: list[tuple[str, list[str], str]] = [
 def test_a_bad_input_gets_one_line_exit_2_and_leaves_nothing(tmp_path: Path, args: list[str],
                                                             needle: str) -> None:
     res = _run(args, tmp_path)
-    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    lines = _said(res.stderr)
     assert res.returncode == 2, res.stderr
     assert len(lines) == 1, res.stderr
     assert lines[0].startswith("azimuthsim: error: ") and needle in lines[0], lines[0]
@@ -153,7 +160,7 @@ def test_a_bad_input_file_gets_one_line_exit_2_and_leaves_nothing(tmp_path: Path
                                                                  needle: str) -> None:
     args = make(tmp_path)  # type: ignore[operator]
     res = _run(args, tmp_path)
-    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    lines = _said(res.stderr)
     assert res.returncode == 2, res.stderr
     assert len(lines) == 1 and needle in lines[0], res.stderr
     assert "Traceback" not in res.stderr
@@ -235,7 +242,7 @@ def test_step_writes_its_csv_and_png_together(tmp_path: Path) -> None:
     (tmp_path / "run.png").mkdir()
     res = _run(["step", "--target-deg", "10", "--duration-s", "5", "--out", "run.csv",
                 "--plot", "run.png"], tmp_path)
-    assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, res.stderr
+    assert res.returncode == 2 and len(_said(res.stderr)) == 1, res.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run.png"]
     ok = _run(["step", "--target-deg", "10", "--duration-s", "5", "--out", "run.csv",
                "--plot", "ok.png"], tmp_path)
