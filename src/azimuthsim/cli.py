@@ -261,27 +261,127 @@ def calibrate(
     out: Annotated[Path, typer.Option("--out", help="TOML file for the calibrated set.")] = Path(
         "out/calibrated.toml"),
     max_evaluations: Annotated[
-        int, typer.Option("--max-evaluations", min=1, help="Objective evaluations (budget).")
+        int, typer.Option("--max-evaluations", min=1, help="Objective evaluations (budget; "
+                                                           "with --data: model runs).")
     ] = 300,
+    data: Annotated[
+        Path | None, typer.Option("--data", help="Fit to this measured log instead of the "
+                                  "paper's peaks: CSV with time_s, setpoint_deg, azimuth_deg "
+                                  "and, when logged, pressure_MPa, flow_L_per_s, "
+                                  "motor_speed_rpm (docs/calibration.md).")
+    ] = None,
+    report: Annotated[
+        Path | None, typer.Option("--report", help="With --data: folder for the fit report, "
+                                  "residual plot and table (default: beside --out).")
+    ] = None,
+    unknowns: Annotated[
+        str | None, typer.Option("--unknowns", help="With --data: the parameters to fit, "
+                                 "comma-separated section.field (default: pump.swash_limit_rad,"
+                                 "pump.swash_time_constant_s,pump.flow_limit_m3_per_s,"
+                                 "motor.coulomb_friction_coefficient).")
+    ] = None,
+    load_torque_Nm: Annotated[
+        float | None, typer.Option("--load-torque-Nm", help="With --data: the load torque T_L "
+                                   "at the motor shaft during the log, N*m (default 0).")
+    ] = None,
+    healthy_motors: HealthyOpt = None,
+    outer_period_s: Annotated[
+        float | None, typer.Option("--outer-period-s", help="With --data: outer (DP) loop "
+                                   "period, s (default 1).")
+    ] = None,
+    inner_period_s: Annotated[
+        float | None, typer.Option("--inner-period-s", help="With --data: inner (hydraulic) "
+                                   "loop period, s (default 0.01).")
+    ] = None,
+    no_optimize: Annotated[
+        bool, typer.Option("--no-optimize", help="With --data: the log turned the raw way "
+                                                 "(no eq. 10 optimizer).")
+    ] = False,
+    engine: Annotated[
+        str | None, typer.Option("--engine", help="With --data: compiled (numba, default) or "
+                                                  "python (the readable loop, slower).")
+    ] = None,
 ) -> None:
-    """Fit the parameters the paper leaves out to its reported Fig. 5 responses."""
+    """Fit the parameters the paper leaves out to its reported Fig. 5 responses, or with
+    --data to a measured log (a fit report, its uncertainty and a residual plot)."""
     check_out_file(out, ".toml")
+    if data is not None:
+        _calibrate_to_log(params, out, max_evaluations, data, report, unknowns, load_torque_Nm,
+                          healthy_motors, outer_period_s, inner_period_s, no_optimize, engine)
+        return
+    given = [name for name, v in (("--report", report), ("--unknowns", unknowns),
+                                  ("--load-torque-Nm", load_torque_Nm),
+                                  ("--healthy-motors", healthy_motors),
+                                  ("--outer-period-s", outer_period_s),
+                                  ("--inner-period-s", inner_period_s),
+                                  ("--no-optimize", no_optimize or None), ("--engine", engine))
+             if v is not None]
+    if given:
+        fail(f"{given[0]} needs --data (the fit to a measured log)")
     from azimuthsim import io
-    from azimuthsim.analysis.calibration import PAPER_UNKNOWNS
+    from azimuthsim.analysis.calibration import DEFAULT_UNKNOWNS
     from azimuthsim.analysis.calibration import calibrate as fit
     from azimuthsim.params import load_params, params_to_toml
 
     p = load_params(params)
-    unknowns = [u for u in PAPER_UNKNOWNS if u.field != "shaft_inertia_kg_m2"]
     with progress_bar(max_evaluations, "calibration") as prog:
         task = prog.add_task("", total=max_evaluations)
-        res = fit(p, unknowns, max_evaluations=max_evaluations,
+        res = fit(p, DEFAULT_UNKNOWNS, max_evaluations=max_evaluations,
                   progress=lambda n, c: prog.update(task, completed=n,
                                                     description=f"cost {c:.4g}"))
     io.write_text(out, params_to_toml(res.params))
     lines = [f"wrote {out}: cost {res.cost:.4g} after {res.evaluations} evaluations"]
     lines += [f"  {k} = {v:.6g}" for k, v in res.values.items()]
     typer.echo("\n".join(lines))
+
+
+def _calibrate_to_log(params: str, out: Path, max_evaluations: int, data: Path,
+                      report: Path | None, unknowns: str | None, load_torque_Nm: float | None,
+                      healthy_motors: int | None, outer_period_s: float | None,
+                      inner_period_s: float | None, no_optimize: bool,
+                      engine: str | None) -> None:
+    """``calibrate --data``: read and check the log, fit, write the set and the report."""
+    from azimuthsim import io
+    from azimuthsim.analysis.calibration import DEFAULT_UNKNOWNS, unknowns_named
+    from azimuthsim.analysis.log_fit import fit_log, log_scenario, read_log
+    from azimuthsim.cosim.scheduler import ENGINES
+    from azimuthsim.params import load_params
+    from azimuthsim.reports.calibration import log_fit_files, summary_text, write_log_fit
+
+    for name, v in (("--load-torque-Nm", load_torque_Nm), ("--outer-period-s", outer_period_s),
+                    ("--inner-period-s", inner_period_s)):
+        if v is not None:
+            finite(name, v)
+    engine = engine or "compiled"
+    if engine not in ENGINES:
+        fail(f"--engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+    if report is not None and report.exists() and not report.is_dir():
+        fail(f"--report {report} exists and is not a directory")
+    files = log_fit_files(out, report)
+    for path in files.all()[1:]:
+        io.check_output_file(path)
+    if any(data.resolve() == path.resolve() for path in files.all()):
+        fail(f"--data {data} is also an output: the log would be overwritten")
+    fit_names = DEFAULT_UNKNOWNS if unknowns is None else unknowns_named(
+        [n.strip() for n in unknowns.split(",") if n.strip()])
+    p = load_params(params)
+    log = read_log(data)
+    scenario = log_scenario(
+        log, inner_period_s=0.01 if inner_period_s is None else inner_period_s,
+        outer_period_s=1.0 if outer_period_s is None else outer_period_s,
+        optimize=not no_optimize, load_torque_Nm=load_torque_Nm or 0.0,
+        healthy_motors=healthy_motors)
+    with progress_bar(max_evaluations, "calibration") as prog:
+        task = prog.add_task("", total=max_evaluations)
+        res = fit_log(p, log, scenario, fit_names, engine=engine,
+                      max_evaluations=max_evaluations,
+                      progress=lambda n, c: prog.update(task, completed=n,
+                                                        description=f"cost {c:.4g}"))
+    raise_if_interrupted()
+    write_log_fit(res, str(data), files)
+    if res.poor:
+        typer.echo("azimuthsim: warning: poor fit, see the report", err=True)
+    typer.echo(summary_text(res, files))
 
 
 ScenarioOpt = Annotated[

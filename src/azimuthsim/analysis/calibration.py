@@ -9,7 +9,8 @@ box bounds. The objective is a sum of squares of
 * the excess of |t_async - t_sync| / t_sync over 30 % (Fig. 6, the issue's tolerance).
 
 The same function calibrates a user's own thruster: pass their parameter set, their unknowns and
-their reported peaks (see scripts/calibrate.py for the command line).
+their reported peaks (see scripts/calibrate.py for the command line). The search in log space
+(:class:`LogSpaceSearch`) is also the one of the fit to a measured log (analysis.log_fit).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from scipy.optimize import minimize
 
 from azimuthsim.analysis.metrics import settling_time_s, signed_peak
 from azimuthsim.cosim.scheduler import SlewingRun, simulate_step
-from azimuthsim.errors import AzimuthsimError, DivergenceError
+from azimuthsim.errors import AzimuthsimError, DivergenceError, InputError
 from azimuthsim.params.schema import SlewingParams
 from azimuthsim.scenarios import paper
 
@@ -130,6 +131,81 @@ class CalibrationResult:
     evaluations: int
 
 
+def unknown_name(u: Unknown) -> str:
+    return f"{u.section}.{u.field}"
+
+
+DEFAULT_UNKNOWNS: tuple[Unknown, ...] = tuple(u for u in PAPER_UNKNOWNS
+                                              if u.field != "shaft_inertia_kg_m2")
+"""What ``azimuthsim calibrate`` frees by default: the paper's unknowns but the inertia (the
+paper's own results fix J, docs/parameters.md)."""
+
+
+def unknowns_named(names: Sequence[str]) -> tuple[Unknown, ...]:
+    """The :data:`PAPER_UNKNOWNS` of the given ``section.field`` names, or InputError."""
+    known = {unknown_name(u): u for u in PAPER_UNKNOWNS}
+    chosen: list[Unknown] = []
+    for name in names:
+        if name not in known:
+            raise InputError(f"unknown parameter to fit {name!r}: give one or more of "
+                             f"{', '.join(known)}")
+        if known[name] in chosen:
+            raise InputError(f"parameter to fit {name!r} is named twice")
+        chosen.append(known[name])
+    if not chosen:
+        raise InputError("no parameter to fit: give one or more of " + ", ".join(known))
+    return tuple(chosen)
+
+
+class LogSpaceSearch:
+    """The search of every calibration here: the unknowns in log space inside their box
+    (``low``, ``high``; ``start`` is the set's own values, clipped into the box), the trial sets
+    built with :func:`with_values` and their residuals by ``residual_fn``. A trial set that is
+    invalid (a corner where the flow limit passes the full stroke) or diverges is counted, its
+    first error kept, and gives None; a calibration that finds no valid set raises
+    :meth:`no_finite_cost`."""
+
+    def __init__(self, p: SlewingParams, unknowns: Sequence[Unknown],
+                 residual_fn: Callable[[SlewingParams], np.ndarray]) -> None:
+        self.p = p
+        self.unknowns = tuple(unknowns)
+        self.residual_fn = residual_fn
+        self.low = np.log([u.low for u in self.unknowns])
+        self.high = np.log([u.high for u in self.unknowns])
+        self.start = np.clip(np.log([float(getattr(getattr(p, u.section), u.field))
+                                     for u in self.unknowns]), self.low, self.high)
+        self.evaluations = 0
+        self.first_error: list[str] = []
+
+    def params_at(self, z: np.ndarray) -> SlewingParams:
+        return with_values(self.p, self.unknowns, np.exp(np.clip(z, self.low, self.high)))
+
+    def residuals(self, z: np.ndarray) -> np.ndarray | None:
+        """The residuals of the set at log-values ``z`` (clipped into the box), or None."""
+        self.evaluations += 1
+        try:
+            r = np.asarray(self.residual_fn(self.params_at(z)), dtype=float)
+        except AzimuthsimError as exc:  # an invalid corner, a divergence
+            if not self.first_error:
+                self.first_error.append(str(exc))
+            return None
+        return r if bool(np.all(np.isfinite(r))) else None
+
+    def no_finite_cost(self) -> DivergenceError:
+        why = f" (first: {self.first_error[0]})" if self.first_error else ""
+        return DivergenceError(f"calibration found no finite cost in {self.evaluations} "
+                               f"evaluations: every trial set was invalid or diverged{why}; "
+                               "nothing written")
+
+    def result(self, z: np.ndarray, cost: float) -> CalibrationResult:
+        best = np.exp(np.clip(z, self.low, self.high))
+        return CalibrationResult(
+            params=with_values(self.p, self.unknowns, best),
+            values={unknown_name(u): float(v) for u, v in zip(self.unknowns, best,
+                                                                strict=True)},
+            cost=cost, evaluations=self.evaluations)
+
+
 def calibrate(
     p: SlewingParams,
     unknowns: Sequence[Unknown] = PAPER_UNKNOWNS,
@@ -140,41 +216,22 @@ def calibrate(
 ) -> CalibrationResult:
     """Fit ``unknowns`` (start: their values in ``p``) to the targets; returns the best set."""
     tg = list(targets) if targets is not None else paper_peak_targets()
-    lo = np.log([u.low for u in unknowns])
-    hi = np.log([u.high for u in unknowns])
-    x0 = np.log([float(getattr(getattr(p, u.section), u.field)) for u in unknowns])
-    x0 = np.clip(x0, lo, hi)
-    count = [0]
-    first_error: list[str] = []
+    search = LogSpaceSearch(p, unknowns, lambda q: residuals(q, tg))
 
     def cost(z: np.ndarray) -> float:
-        count[0] += 1
-        zc = np.clip(z, lo, hi)
-        try:
-            q = with_values(p, unknowns, np.exp(zc))
-            r = residuals(q, tg)
-        except AzimuthsimError as exc:  # an invalid corner (flow above full stroke), divergence
-            if not first_error:
-                first_error.append(str(exc))
+        r = search.residuals(z)
+        if r is None:
             return INVALID_COST
+        zc = np.clip(z, search.low, search.high)
         c = float(np.sum(r**2) + np.sum((z - zc) ** 2))
         if not math.isfinite(c):
             return INVALID_COST
         if progress is not None:
-            progress(count[0], c)
+            progress(search.evaluations, c)
         return c
 
-    opt = minimize(cost, x0, method="Nelder-Mead",
+    opt = minimize(cost, search.start, method="Nelder-Mead",
                    options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-6})
     if not float(opt.fun) < INVALID_COST:  # every trial invalid, diverged or not finite
-        why = f" (first: {first_error[0]})" if first_error else ""
-        raise DivergenceError(f"calibration found no finite cost in {count[0]} evaluations: "
-                              f"every trial set was invalid or diverged{why}; nothing written")
-    best = np.exp(np.clip(opt.x, lo, hi))
-    q = with_values(p, unknowns, best)
-    return CalibrationResult(
-        params=q,
-        values={f"{u.section}.{u.field}": float(v) for u, v in zip(unknowns, best, strict=True)},
-        cost=float(opt.fun),
-        evaluations=count[0],
-    )
+        raise search.no_finite_cost()
+    return search.result(opt.x, float(opt.fun))

@@ -189,15 +189,23 @@ def _run_from_columns(
 
 
 def simulate(p: SlewingParams, s: StepScenario, setpoint: Setpoint,
-             advance: Advance | None = None) -> SlewingRun:
+             advance: Advance | None = None, *, engine: str = "python") -> SlewingRun:
     """Run the two-rate loop with a time-varying setpoint theta_d(t) [rad].
 
-    The loop is ``slewing.kernels.step_loop`` run as Python (the compiled engine runs numba's
-    compilation of the same function). ``advance`` integrates the plant over one inner period
-    with the inputs held; the default is the set's integrator with ``numerics.substeps``
-    (slewing.plant.rk4_advance). The DOP853 reference (analysis.reference) passes its own, so
-    the reference, too, runs this one loop.
+    The loop is ``slewing.kernels.step_loop`` run as Python, or with ``engine`` "compiled"
+    numba's compilation of the same function (as :func:`simulate_step`). ``advance``
+    integrates the plant over one inner period with the inputs held; the default is the set's
+    integrator with ``numerics.substeps`` (slewing.plant.rk4_advance). The DOP853 reference
+    (analysis.reference) passes its own, so the reference, too, runs this one loop (an
+    ``advance`` runs as Python only).
     """
+    if engine == "compiled" and advance is None:
+        from azimuthsim.slewing.kernels import step_loop_compiled  # compiles on first use
+
+        return _drive(p, s, setpoint, step_loop_compiled, None)
+    if engine != "python":
+        raise InputError(f"engine must be one of {', '.join(ENGINES)} (an advance runs as "
+                         f"python only), got {engine!r}")
     return _drive(p, s, setpoint, step_loop, advance)
 
 

@@ -1,0 +1,523 @@
+"""Calibration to a measured log: fit a thruster's unknown slewing parameters to its time series
+(sea trial, commissioning test), with their uncertainty and a verdict on the fit.
+
+The log (docs/calibration.md) is a table of named columns with their unit in the name:
+``time_s``, ``setpoint_deg`` and ``azimuth_deg`` are needed (``_rad`` also accepted), and
+``pressure_MPa`` (``_bar``, ``_Pa``), ``flow_L_per_s`` (``_L_per_min``, ``_m3_per_s``) and
+``motor_speed_rpm`` (``_rad_per_s``) are fitted when present; other columns are ignored.
+
+The model is the two-rate loop of ``cosim.scheduler.simulate`` driven by the log's setpoint,
+held between its samples (the outer loop samples it at its own period, from the log's first
+row), starting at rest at the log's first azimuth. The unknowns are searched in log space inside
+their box (analysis.calibration.LogSpaceSearch, the search of every calibration here) by
+scipy's trust-region least squares (``least_squares``, "trf") on the residuals of every channel
+at the log's sample times, each divided by its channel's scale (:func:`channel_scale`): the
+weighted least squares that is the maximum-likelihood fit for independent Gaussian sensor
+noise of that sigma (e.g. Bard, *Nonlinear Parameter Estimation*, 1974, ch. 4).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from azimuthsim import io, units
+from azimuthsim.analysis.calibration import DEFAULT_UNKNOWNS, LogSpaceSearch, Unknown, unknown_name
+from azimuthsim.cosim.recorder import run_table
+from azimuthsim.cosim.scheduler import SlewingRun, StepScenario, check_step_size, simulate
+from azimuthsim.errors import AzimuthsimError, DivergenceError, InputError
+from azimuthsim.params.fields import declared
+from azimuthsim.params.schema import SlewingParams
+from azimuthsim.timing import NS_PER_S
+
+Series = Callable[[SlewingRun], np.ndarray]
+
+
+@dataclass(frozen=True, slots=True)
+class Quantity:
+    """A logged quantity: its column base name, the units its suffix may name (factor to SI)
+    and the model's series it is compared with (None: an input or the time)."""
+
+    base: str
+    label: str
+    units: Mapping[str, float]
+    series: Series | None = None
+
+
+TIME = Quantity("time", "time", {"s": 1.0})
+SETPOINT = Quantity("setpoint", "azimuth setpoint", {"deg": units.RAD_PER_DEG, "rad": 1.0})
+AZIMUTH = Quantity("azimuth", "azimuth", {"deg": units.RAD_PER_DEG, "rad": 1.0},
+                   lambda r: r.azimuth_rad)
+PRESSURE = Quantity("pressure", "load pressure", {"MPa": units.PA_PER_MPA,
+                                                  "bar": units.PA_PER_BAR, "Pa": 1.0},
+                    lambda r: r.pressure_Pa)
+FLOW = Quantity("flow", "pump flow", {"L_per_s": units.M3_PER_S_PER_L_PER_S,
+                                      "L_per_min": units.M3_PER_S_PER_L_PER_MIN,
+                                      "m3_per_s": 1.0},
+                lambda r: r.pump_flow_m3_per_s)
+MOTOR_SPEED = Quantity("motor_speed", "motor speed", {"rpm": units.RAD_PER_S_PER_RPM,
+                                                      "rad_per_s": 1.0},
+                       lambda r: r.motor_speed_rad_per_s)
+QUANTITIES = (TIME, SETPOINT, AZIMUTH, PRESSURE, FLOW, MOTOR_SPEED)
+CHANNELS = (AZIMUTH, PRESSURE, FLOW, MOTOR_SPEED)
+REQUIRED = (TIME, SETPOINT, AZIMUTH)
+OPERATING_COLUMNS = {"load_torque": "--load-torque-Nm (load_torque_Nm=)",
+                     "healthy_motors": "--healthy-motors (healthy_motors=)"}
+"""Conditions the model holds constant over a run (StepScenario): given as options, never as
+columns (a column would suggest they may vary, and would be silently ignored)."""
+
+MIN_ROWS = 20
+"""The fewest rows a log may have (and at least two outer periods long, :func:`log_scenario`)."""
+
+SPAN_FLOOR_FRACTION = 1e-4
+"""A channel's scale is never below this fraction of its logged span (:func:`channel_scale`)."""
+
+POOR_FIT_NRMS = 3.0
+"""The fit is poor when a channel's normalised RMS residual (RMS / scale) exceeds this."""
+
+INVALID_RESIDUAL = 1e6
+"""Each normalised residual of a trial set that is invalid or diverges (least squares needs
+numbers): 1e6 scales is at least 1000 spans, above any valid set's."""
+
+DIFF_STEP = 1e-3
+"""Finite-difference step of the Jacobian in log space: 0.1 % of each parameter, far above the
+model's rounding (the run is deterministic, 1e-12 relative) and small against any fit's
+uncertainty."""
+
+LOG_BYTES_PER_BYTE = 16
+"""Memory while a log is read, per byte of its file: the text, the split cells and the floats
+(a 10-character cell becomes a 24-byte float and an 8-byte pointer), rounded up."""
+
+
+@dataclass(frozen=True, slots=True)
+class Channel:
+    """One logged column in SI: ``values`` = logged value * ``factor``."""
+
+    column: str
+    quantity: Quantity
+    unit: str
+    factor: float
+    values: np.ndarray
+
+    def to_log_unit(self, si: np.ndarray | float) -> np.ndarray:
+        return np.asarray(si, dtype=float) / self.factor
+
+
+@dataclass(frozen=True, slots=True)
+class MeasuredLog:
+    """A checked log: increasing finite times, a setpoint and the channels to fit (the azimuth
+    first, unwrapped), in SI."""
+
+    source: str
+    time_s: np.ndarray
+    setpoint: Channel
+    channels: tuple[Channel, ...]
+    ignored: tuple[str, ...]
+
+    @property
+    def elapsed_s(self) -> np.ndarray:
+        return np.asarray(self.time_s - self.time_s[0], dtype=float)
+
+
+def _match(name: str) -> Quantity | None:
+    for q in QUANTITIES:
+        if name == q.base or name.startswith(q.base + "_"):
+            return q
+    return None
+
+
+def _classify(header: Sequence[str], source: str) -> tuple[dict[str, tuple[str, str]],
+                                                             tuple[str, ...]]:
+    """The used columns by quantity base (column, unit), and the ignored ones; or InputError."""
+    used: dict[str, tuple[str, str]] = {}
+    ignored: list[str] = []
+    for name in header:
+        for base, option in OPERATING_COLUMNS.items():
+            if name == base or name.startswith(base + "_"):
+                raise InputError(f"{source}: column {name!r}: the model holds it constant over "
+                                 f"the log; give it as {option.split(' (')[0]}, not as a column")
+        q = _match(name)
+        if q is None:
+            ignored.append(name)
+            continue
+        unit = name[len(q.base) + 1:]
+        if unit not in q.units:
+            allowed = ", ".join(f"{q.base}_{u}" for u in q.units)
+            what = f"unknown unit {unit!r}" if unit else "no unit"
+            raise InputError(f"{source}: column {name!r}: {what} for the {q.label} (give one "
+                             f"of {allowed})")
+        if q.base in used:
+            raise InputError(f"{source}: columns {used[q.base][0]!r} and {name!r} both give the "
+                             f"{q.label}")
+        used[q.base] = (name, unit)
+    missing = [q for q in REQUIRED if q.base not in used]
+    if missing:
+        need = ", ".join(f"{q.base}_{next(iter(q.units))}" for q in REQUIRED)
+        raise InputError(f"{source}: missing column {missing[0].base}_"
+                         f"{next(iter(missing[0].units))} (a log needs {need}; found: "
+                         f"{', '.join(header) or 'none'})")
+    return used, tuple(ignored)
+
+
+def log_from_columns(columns: Mapping[str, Sequence[float] | np.ndarray],
+                     source: str = "log") -> MeasuredLog:
+    """A :class:`MeasuredLog` from named columns in their log units (what :func:`read_log`
+    reads from a CSV file); InputError for a log it cannot use."""
+    used, ignored = _classify(list(columns), source)
+    lengths = {len(columns[c]) for c, _u in used.values()}
+    if len(lengths) > 1:
+        raise InputError(f"{source}: the columns differ in length: {sorted(lengths)}")
+    n = lengths.pop()
+    if n < MIN_ROWS:
+        raise InputError(f"{source}: {n} rows is too short: at least {MIN_ROWS} are needed")
+    by_base: dict[str, Channel] = {}
+    for q in QUANTITIES:
+        if q.base not in used:
+            continue
+        column, unit = used[q.base]
+        try:
+            raw = np.asarray(columns[column], dtype=float)
+        except (TypeError, ValueError):
+            raise InputError(f"{source}: column {column!r} holds values that are not "
+                             "numbers") from None
+        bad = np.flatnonzero(~np.isfinite(raw))
+        if bad.size:
+            i = int(bad[0])
+            raise InputError(f"{source}: data row {i + 1}: {column} = {raw[i]!r} is not a "
+                             "finite number")
+        values = raw * q.units[unit]
+        if q in (SETPOINT, AZIMUTH) and np.max(np.abs(values)) > units.MAX_ANGLE_RAD:
+            raise InputError(f"{source}: {column} reaches {np.max(np.abs(raw)):g}: allowed "
+                             f"|x| <= {units.MAX_ANGLE_DEG:g} deg")
+        if q is AZIMUTH:  # a wrapped reading (0..360 deg): no real 100 Hz move exceeds 180 deg
+            values = np.unwrap(values, period=2.0 * math.pi)
+        by_base[q.base] = Channel(column, q, unit, q.units[unit], values)
+    t = by_base["time"].values
+    steps = np.diff(t)
+    back = np.flatnonzero(steps <= 0.0)
+    if back.size:
+        i = int(back[0])
+        raise InputError(f"{source}: time_s is not increasing at data row {i + 2} "
+                         f"({t[i + 1]!r} s after {t[i]!r} s)")
+    channels = tuple(by_base[q.base] for q in CHANNELS if q.base in by_base)
+    for ch in channels:
+        if np.ptp(ch.values) == 0.0:
+            what = "the azimuth never moves" if ch.quantity is AZIMUTH else "it is constant"
+            raise InputError(f"{source}: column {ch.column}: {what} "
+                             f"({float(ch.to_log_unit(ch.values[0])):g} {ch.unit}): nothing to "
+                             "fit" + ("" if ch.quantity is AZIMUTH else "; leave it out"))
+    return MeasuredLog(source, t, by_base["setpoint"], channels, ignored)
+
+
+def read_log(path: Path) -> MeasuredLog:
+    """Read a CSV log (``#`` lines and blank lines skipped; the first other line names the
+    columns). Only the columns used are parsed; InputError for a file it cannot use."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"log file not found: {path}")
+    io.check_memory(path.stat().st_size * LOG_BYTES_PER_BYTE, f"reading the log {path}")
+    try:
+        text = path.read_text("utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"cannot read log {path}: {exc}") from None
+    lines = [(n, ln) for n, ln in enumerate(text.splitlines(), 1)
+             if ln.strip() and not ln.lstrip().startswith("#")]
+    if not lines:
+        raise InputError(f"{path}: the log is empty (a header line of column names, then "
+                         "rows of numbers)")
+    rows = list(csv.reader(ln for _n, ln in lines))
+    header = [h.strip() for h in rows[0]]
+    used, _ignored = _classify(header, str(path))
+    wanted = {c for c, _u in used.values()}
+    index = {name: j for j, name in enumerate(header) if name in wanted}
+    columns: dict[str, list[float]] = {name: [] for name in header}
+    for (lineno, _ln), row in zip(lines[1:], rows[1:], strict=True):
+        if len(row) != len(header):
+            raise InputError(f"{path} line {lineno}: {len(row)} fields, the header has "
+                             f"{len(header)}")
+        for name, j in index.items():
+            try:
+                columns[name].append(float(row[j]))
+            except ValueError:
+                raise InputError(f"{path} line {lineno}: {name} = {row[j].strip()!r} is not "
+                                 "a number") from None
+    return log_from_columns(columns, str(path))  # the ignored columns stay empty
+
+
+class HeldSetpoint:
+    """theta_d(t): the value of the latest sample at or before t (a zero-order hold of the
+    logged setpoint, times from the log's first row); before the first sample, the first."""
+
+    def __init__(self, elapsed_s: np.ndarray, values_rad: np.ndarray) -> None:
+        self.elapsed_s = np.asarray(elapsed_s, dtype=float)
+        self.values_rad = np.asarray(values_rad, dtype=float)
+
+    def __call__(self, t_s: float) -> float:
+        # a tick that lands on a sample time takes that sample (1 ns of slack for the rounding
+        # of k * T against the logged times)
+        i = int(np.searchsorted(self.elapsed_s, t_s + 1e-9, side="right")) - 1
+        return float(self.values_rad[max(i, 0)])
+
+
+def log_scenario(log: MeasuredLog, *, inner_period_s: float = 0.01, outer_period_s: float = 1.0,
+                 optimize: bool = True, load_torque_Nm: float = 0.0,
+                 healthy_motors: int | None = None) -> StepScenario:
+    """The run that reproduces the log: from the log's first azimuth, over its whole length
+    (rounded up to whole inner periods). Refuses (InputError) a log the clock cannot resolve
+    (a sample interval shorter than the inner period) or shorter than two outer periods."""
+    probe = StepScenario(target_rad=float(log.setpoint.values[0]), duration_s=inner_period_s,
+                         inner_period_s=inner_period_s, outer_period_s=outer_period_s)
+    clock = probe.clock
+    steps = np.diff(log.time_s)
+    i = int(np.argmin(steps))
+    if steps[i] < clock.inner_period_s * (1.0 - 1e-6):
+        raise InputError(f"{log.source}: the time step {steps[i]:.6g} s at data row {i + 2} is "
+                         f"shorter than the model's inner period {clock.inner_period_s:g} s, "
+                         "which cannot resolve it: resample the log or give a shorter inner "
+                         "period")
+    elapsed = float(log.elapsed_s[-1])
+    if elapsed < 2.0 * clock.outer_period_s:
+        raise InputError(f"{log.source}: the log spans {elapsed:g} s: too short, at least two "
+                         f"outer periods ({2.0 * clock.outer_period_s:g} s) are needed")
+    n_ticks = math.ceil(elapsed / clock.inner_period_s - 1e-6)
+    return StepScenario(
+        target_rad=float(log.setpoint.values[0]),
+        duration_s=n_ticks * clock.inner_period_ns / NS_PER_S,
+        initial_azimuth_rad=float(log.channels[0].values[0]),
+        optimize=optimize, inner_period_s=inner_period_s, outer_period_s=outer_period_s,
+        load_torque_Nm=load_torque_Nm, healthy_motors=healthy_motors)
+
+
+def noise_sigma(y: np.ndarray) -> float:
+    """The sigma of white measurement noise on ``y``, from its second differences: for white
+    noise of sigma, y[i+1] - 2 y[i] + y[i-1] has sigma * sqrt(6) (1 + 4 + 1 = 6), and the
+    median absolute deviation of a normal variable is 0.6745 of its sigma (Rousseeuw & Croux,
+    JASA 88, 1993), so the few samples where the signal itself bends hard (a pressure step)
+    do not count. A smooth signal sampled fast has second differences far below its noise."""
+    d2 = np.diff(np.asarray(y, dtype=float), 2)
+    if d2.size == 0:
+        return 0.0
+    return float(np.median(np.abs(d2 - np.median(d2))) / 0.6744897501960817 / math.sqrt(6.0))
+
+
+def channel_scale(values: np.ndarray) -> tuple[float, float, float]:
+    """(scale, noise sigma, span) of a channel. The scale that divides its residuals is its
+    noise sigma (:func:`noise_sigma`: the maximum-likelihood weight), but at least
+    :data:`SPAN_FLOOR_FRACTION` of its span: below the noise of any real sensor (a 14-bit
+    absolute encoder resolves 360/16384 = 0.022 deg, 6e-5 of a turn; a pressure transducer of
+    accuracy class 0.1 % errs by 1e-3 of its range), so it acts only on a log with no noise
+    (made by a model, or filtered hard), whose residuals it would otherwise divide by nearly
+    zero.
+    """
+    noise = noise_sigma(values)
+    span = float(np.ptp(values))
+    return max(noise, SPAN_FLOOR_FRACTION * span), noise, span
+
+
+@dataclass(frozen=True, slots=True)
+class Estimate:
+    """A fitted unknown (SI): start, fit, 1-sigma, its box and whether it ended on a bound."""
+
+    name: str
+    unit: str
+    start: float
+    value: float
+    sigma: float
+    low: float
+    high: float
+    at_bound: str  # "", "lower" or "upper"
+
+    @property
+    def relative_sigma(self) -> float:
+        return self.sigma / abs(self.value)
+
+
+@dataclass(frozen=True, slots=True)
+class ChannelFit:
+    """A channel's measured and fitted series at the log's times (SI) and its residual stats."""
+
+    channel: Channel
+    model_si: np.ndarray
+    scale_si: float
+    noise_si: float
+    span_si: float
+
+    @property
+    def residual_si(self) -> np.ndarray:
+        return np.asarray(self.model_si - self.channel.values, dtype=float)
+
+    @property
+    def rms_si(self) -> float:
+        return float(np.sqrt(np.mean(self.residual_si ** 2)))
+
+    @property
+    def max_si(self) -> float:
+        return float(np.max(np.abs(self.residual_si)))
+
+    @property
+    def nrms(self) -> float:
+        """RMS / scale: about 1 when the model explains the channel to within its noise."""
+        return self.rms_si / self.scale_si
+
+
+@dataclass(frozen=True, slots=True)
+class LogFitResult:
+    params: SlewingParams
+    start: SlewingParams
+    log: MeasuredLog
+    scenario: StepScenario
+    estimates: tuple[Estimate, ...]
+    channels: tuple[ChannelFit, ...]
+    run: SlewingRun
+    evaluations: int
+    reduced_chi2: float
+    status: str
+    engine: str
+
+    @property
+    def poor_channels(self) -> tuple[ChannelFit, ...]:
+        return tuple(c for c in self.channels if not c.nrms <= POOR_FIT_NRMS)
+
+    @property
+    def poor(self) -> bool:
+        return bool(self.poor_channels)
+
+    @property
+    def values(self) -> dict[str, float]:
+        return {e.name: e.value for e in self.estimates}
+
+
+def _model_at_log(run: SlewingRun, log: MeasuredLog) -> list[np.ndarray]:
+    """Each channel's model series at the log's times (linear between the inner ticks)."""
+    t = log.elapsed_s
+    out = []
+    for ch in log.channels:
+        assert ch.quantity.series is not None
+        out.append(np.interp(t, run.time_s, ch.quantity.series(run)))
+    return out
+
+
+def _unit_of(p: SlewingParams, u: Unknown) -> str:
+    return next(str(f.metadata["unit"]) for f in declared(getattr(p, u.section))
+                if f.name == u.field)
+
+
+def _sigmas(jac: np.ndarray, residual: np.ndarray) -> np.ndarray:
+    """1-sigma of the log-parameters: the diagonal of s^2 (J^T J)^-1, J the Jacobian of the
+    normalised residuals at the fit and s^2 = sum r^2 / (m - n) the reduced chi-square (the
+    Gauss-Newton covariance, scaled so that a misjudged noise level or a misfit widens it, as
+    scipy's curve_fit with absolute_sigma=False; Press et al., Numerical Recipes, 3rd ed.,
+    15.5). From the SVD J = U S V^T: var_i = s^2 sum_k V_ik^2 / S_k^2. A parameter with a part
+    in a direction J does not see (S_k below 1e-7 of the largest) is not identified: inf."""
+    m, n = jac.shape
+    if not np.all(np.isfinite(jac)):
+        return np.full(n, np.inf)
+    s2 = float(residual @ residual) / max(m - n, 1)
+    _u, sv, vt = np.linalg.svd(jac, full_matrices=False)
+    seen = sv > 1e-7 * max(float(sv.max()), np.finfo(float).tiny)
+    var = np.sum((vt[seen] / sv[seen, None]) ** 2, axis=0) * s2
+    blind = np.any(np.abs(vt[~seen]) > 1e-6, axis=0)
+    return np.asarray(np.where(blind, np.inf, np.sqrt(var)), dtype=float)
+
+
+def fit_log(
+    p: SlewingParams,
+    log: MeasuredLog,
+    scenario: StepScenario,
+    unknowns: Sequence[Unknown] = DEFAULT_UNKNOWNS,
+    *,
+    engine: str = "compiled",
+    max_evaluations: int = 300,
+    progress: Callable[[int, float], None] | None = None,
+) -> LogFitResult:
+    """Fit ``unknowns`` (start: their values in ``p``) to ``log`` run as ``scenario``
+    (:func:`log_scenario`). ``max_evaluations`` bounds the model runs, the Jacobian's
+    included; ``progress(evaluations, cost)`` after each valid one."""
+    check_step_size(scenario)
+    setpoint = HeldSetpoint(log.elapsed_s, log.setpoint.values)
+    scales = [channel_scale(ch.values) for ch in log.channels]
+
+    def model(q: SlewingParams) -> SlewingRun:
+        return simulate(q, scenario, setpoint, engine=engine)
+
+    def residual_vector(q: SlewingParams) -> np.ndarray:
+        model_si = _model_at_log(model(q), log)
+        return np.concatenate([(m - ch.values) / s[0] for m, ch, s in
+                               zip(model_si, log.channels, scales, strict=True)])
+
+    search = LogSpaceSearch(p, unknowns, residual_vector)
+    invalid = np.full(log.time_s.size * len(log.channels), INVALID_RESIDUAL)
+    best = [math.inf]
+
+    def fun(z: np.ndarray) -> np.ndarray:
+        r = search.residuals(z)
+        if r is None:
+            return invalid
+        cost = float(r @ r)
+        best[0] = min(best[0], cost)
+        if progress is not None:
+            progress(search.evaluations, cost)
+        return r
+
+    n = len(search.unknowns)
+    opt = least_squares(fun, search.start, bounds=(search.low, search.high), method="trf",
+                        diff_step=DIFF_STEP, max_nfev=max(1, max_evaluations // (n + 1)))
+    if not math.isfinite(best[0]):
+        raise search.no_finite_cost()
+    q = search.params_at(opt.x)
+    try:
+        run = model(q)
+    except AzimuthsimError as exc:
+        raise DivergenceError(f"the fit ended on an invalid set ({exc}): start from another "
+                              "point; nothing written") from None
+    residual = np.asarray(opt.fun, dtype=float)
+    sig = _sigmas(np.asarray(opt.jac, dtype=float), residual)
+    estimates = []
+    for k, u in enumerate(search.unknowns):
+        value = float(np.exp(opt.x[k]))
+        estimates.append(Estimate(
+            name=unknown_name(u), unit=_unit_of(p, u),
+            start=float(getattr(getattr(p, u.section), u.field)), value=value,
+            sigma=value * float(sig[k]), low=u.low, high=u.high,
+            at_bound={-1: "lower", 1: "upper"}.get(int(opt.active_mask[k]), "")))
+    fits = tuple(ChannelFit(ch, m, *s) for ch, m, s in
+                 zip(log.channels, _model_at_log(run, log), scales, strict=True))
+    dof = max(residual.size - n, 1)
+    return LogFitResult(params=q, start=p, log=log, scenario=scenario,
+                        estimates=tuple(estimates), channels=fits, run=run,
+                        evaluations=search.evaluations,
+                        reduced_chi2=float(residual @ residual) / dof,
+                        status=str(opt.message), engine=engine)
+
+
+SYNTHETIC_COLUMNS = ("time_s", "setpoint_deg", "azimuth_deg", "pressure_MPa", "flow_L_per_s",
+                     "motor_speed_rpm")
+
+
+def synthetic_log(p: SlewingParams, scenario: StepScenario, setpoint: HeldSetpoint, *,
+                  sample_every: int = 1, noise: Mapping[str, float] | None = None,
+                  seed: int = 0, engine: str = "python") -> dict[str, np.ndarray]:
+    """A log made by the model itself (the columns :data:`SYNTHETIC_COLUMNS`, in their units),
+    every ``sample_every`` inner ticks, with white Gaussian noise of the sigma ``noise[column]``
+    (column units) added: what a trial of a known set would log, to check that a planned trial
+    identifies the unknowns (their 1-sigma from :func:`fit_log`) and to test the fit."""
+    if isinstance(sample_every, bool) or not isinstance(sample_every, int) or sample_every < 1:
+        raise InputError(f"sample_every must be a positive integer, got {sample_every!r}")
+    table = run_table(simulate(p, scenario, setpoint, engine=engine))
+    rng = np.random.default_rng(seed)
+    sigmas = dict(noise or {})
+    for name in ("time_s", "setpoint_deg"):
+        if sigmas.get(name, 0.0):
+            raise InputError(f"noise on {name}: the time and the setpoint are the log's inputs")
+    out = {}
+    for name in SYNTHETIC_COLUMNS:
+        col = np.asarray(table[name][::sample_every], dtype=float)
+        sigma = sigmas.get(name, 0.0)
+        out[name] = col + rng.normal(0.0, sigma, col.size) if sigma > 0 else col
+    return out
