@@ -189,8 +189,8 @@ def log_from_columns(columns: Mapping[str, Sequence[float] | np.ndarray],
         bad = np.flatnonzero(~np.isfinite(raw))
         if bad.size:
             i = int(bad[0])
-            raise InputError(f"{source}: data row {i + 1}: {column} = {raw[i]!r} is not a "
-                             "finite number")
+            raise InputError(f"{source}: data row {i + 1}: {column} = {float(raw[i])!r} is "
+                             "not a finite number")
         values = raw * q.units[unit]
         if q in (SETPOINT, AZIMUTH) and np.max(np.abs(values)) > units.MAX_ANGLE_RAD:
             raise InputError(f"{source}: {column} reaches {np.max(np.abs(raw)):g}: allowed "
