@@ -251,6 +251,14 @@ def test_options_of_the_log_fit_need_data_and_the_log_is_never_an_output(
     code, lines = _cli(["calibrate", "--data", str(other), "--unknowns", "pump.nope", "--out",
                         str(tmp_path / "fit.toml")])
     assert code == 2 and len(lines) == 1 and "pump.swash_limit_rad" in lines[0], lines
+    for extra, needle in ((["--healthy-motors", "9"], "healthy motors must be an integer"),
+                          (["--noise", "azimuth_deg=-1"], "noise of azimuth_deg = -1.0 deg is "
+                                                          "out of range"),
+                          (["--noise", "azimuth_deg"], "give COLUMN=SIGMA"),
+                          (["--noise", "pressure_MPa=0.2"], "not a fitted column")):
+        code, lines = _cli(["calibrate", "--data", str(other), *extra, "--engine", "python",
+                            "--out", str(tmp_path / "fit.toml")])
+        assert code == 2 and len(lines) == 1 and needle in lines[0], (extra, lines)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fit_report.md", "log.csv"]
 
 
@@ -262,6 +270,7 @@ def test_calibrate_data_writes_a_loadable_set_and_its_report(tmp_path: Path) -> 
     res = CliRunner().invoke(app, ["calibrate", "--data", str(log), "--params",
                                    "fs3510-realistic", "--unknowns", "pump.swash_limit_rad",
                                    "--engine", "python", "--max-evaluations", "12",
+                                   "--noise", "azimuth_deg=0.05",
                                    "--report", str(tmp_path / "rep"), "--out",
                                    str(tmp_path / "fit.toml")])
     assert res.exit_code == 0, res.stderr
@@ -270,3 +279,5 @@ def test_calibrate_data_writes_a_loadable_set_and_its_report(tmp_path: Path) -> 
         assert (tmp_path / name).is_file(), name
     q = load_params(str(tmp_path / "fit.toml"))
     assert "fitted to the log" in q.description
+    md = (tmp_path / "rep/fit_report.md").read_text()
+    assert "| azimuth_deg | deg | 0.05 (given) |" in md

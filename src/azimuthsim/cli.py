@@ -285,6 +285,11 @@ def calibrate(
                                    "at the motor shaft during the log, N*m (default 0).")
     ] = None,
     healthy_motors: HealthyOpt = None,
+    noise: Annotated[
+        str | None, typer.Option("--noise", help="With --data: sensor noise sigmas that replace "
+                                 "the ones estimated from the log, COLUMN=SIGMA,... in the "
+                                 "columns' units (e.g. azimuth_deg=0.05 for a filtered log).")
+    ] = None,
     outer_period_s: Annotated[
         float | None, typer.Option("--outer-period-s", help="With --data: outer (DP) loop "
                                    "period, s (default 1).")
@@ -307,11 +312,12 @@ def calibrate(
     check_out_file(out, ".toml")
     if data is not None:
         _calibrate_to_log(params, out, max_evaluations, data, report, unknowns, load_torque_Nm,
-                          healthy_motors, outer_period_s, inner_period_s, no_optimize, engine)
+                          healthy_motors, noise, outer_period_s, inner_period_s, no_optimize,
+                          engine)
         return
     given = [name for name, v in (("--report", report), ("--unknowns", unknowns),
                                   ("--load-torque-Nm", load_torque_Nm),
-                                  ("--healthy-motors", healthy_motors),
+                                  ("--healthy-motors", healthy_motors), ("--noise", noise),
                                   ("--outer-period-s", outer_period_s),
                                   ("--inner-period-s", inner_period_s),
                                   ("--no-optimize", no_optimize or None), ("--engine", engine))
@@ -337,13 +343,14 @@ def calibrate(
 
 def _calibrate_to_log(params: str, out: Path, max_evaluations: int, data: Path,
                       report: Path | None, unknowns: str | None, load_torque_Nm: float | None,
-                      healthy_motors: int | None, outer_period_s: float | None,
+                      healthy_motors: int | None, noise: str | None,
+                      outer_period_s: float | None,
                       inner_period_s: float | None, no_optimize: bool,
                       engine: str | None) -> None:
     """``calibrate --data``: read and check the log, fit, write the set and the report."""
     from azimuthsim import io
     from azimuthsim.analysis.calibration import DEFAULT_UNKNOWNS, unknowns_named
-    from azimuthsim.analysis.log_fit import fit_log, log_scenario, read_log
+    from azimuthsim.analysis.log_fit import fit_log, log_scenario, parse_noise, read_log
     from azimuthsim.cosim.scheduler import ENGINES
     from azimuthsim.params import load_params
     from azimuthsim.reports.calibration import log_fit_files, summary_text, write_log_fit
@@ -362,6 +369,7 @@ def _calibrate_to_log(params: str, out: Path, max_evaluations: int, data: Path,
         io.check_output_file(path)
     if any(data.resolve() == path.resolve() for path in files.all()):
         fail(f"--data {data} is also an output: the log would be overwritten")
+    sigmas = parse_noise(noise) if noise is not None else None
     fit_names = DEFAULT_UNKNOWNS if unknowns is None else unknowns_named(
         [n.strip() for n in unknowns.split(",") if n.strip()])
     p = load_params(params)
@@ -374,7 +382,7 @@ def _calibrate_to_log(params: str, out: Path, max_evaluations: int, data: Path,
     with progress_bar(max_evaluations, "calibration") as prog:
         task = prog.add_task("", total=max_evaluations)
         res = fit_log(p, log, scenario, fit_names, engine=engine,
-                      max_evaluations=max_evaluations,
+                      max_evaluations=max_evaluations, noise=sigmas,
                       progress=lambda n, c: prog.update(task, completed=n,
                                                         description=f"cost {c:.4g}"))
     raise_if_interrupted()

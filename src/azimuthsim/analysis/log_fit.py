@@ -30,9 +30,15 @@ from scipy.optimize import least_squares
 from azimuthsim import io, units
 from azimuthsim.analysis.calibration import DEFAULT_UNKNOWNS, LogSpaceSearch, Unknown, unknown_name
 from azimuthsim.cosim.recorder import run_table
-from azimuthsim.cosim.scheduler import SlewingRun, StepScenario, check_step_size, simulate
+from azimuthsim.cosim.scheduler import (
+    SlewingRun,
+    StepScenario,
+    check_step_size,
+    healthy_count,
+    simulate,
+)
 from azimuthsim.errors import AzimuthsimError, DivergenceError, InputError
-from azimuthsim.params.fields import declared
+from azimuthsim.params.fields import FieldSpec, check_value, declared
 from azimuthsim.params.schema import SlewingParams
 from azimuthsim.timing import NS_PER_S
 
@@ -67,8 +73,7 @@ MOTOR_SPEED = Quantity("motor_speed", "motor speed", {"rpm": units.RAD_PER_S_PER
 QUANTITIES = (TIME, SETPOINT, AZIMUTH, PRESSURE, FLOW, MOTOR_SPEED)
 CHANNELS = (AZIMUTH, PRESSURE, FLOW, MOTOR_SPEED)
 REQUIRED = (TIME, SETPOINT, AZIMUTH)
-OPERATING_COLUMNS = {"load_torque": "--load-torque-Nm (load_torque_Nm=)",
-                     "healthy_motors": "--healthy-motors (healthy_motors=)"}
+OPERATING_COLUMNS = {"load_torque": "--load-torque-Nm", "healthy_motors": "--healthy-motors"}
 """Conditions the model holds constant over a run (StepScenario): given as options, never as
 columns (a column would suggest they may vary, and would be silently ignored)."""
 
@@ -141,7 +146,7 @@ def _classify(header: Sequence[str], source: str) -> tuple[dict[str, tuple[str, 
         for base, option in OPERATING_COLUMNS.items():
             if name == base or name.startswith(base + "_"):
                 raise InputError(f"{source}: column {name!r}: the model holds it constant over "
-                                 f"the log; give it as {option.split(' (')[0]}, not as a column")
+                                 f"the log; give it as {option}, not as a column")
         q = _match(name)
         if q is None:
             ignored.append(name)
@@ -257,12 +262,16 @@ class HeldSetpoint:
     def __init__(self, elapsed_s: np.ndarray, values_rad: np.ndarray) -> None:
         self.elapsed_s = np.asarray(elapsed_s, dtype=float)
         self.values_rad = np.asarray(values_rad, dtype=float)
+        self._held: dict[float, float] = {}  # every run of a fit asks for the same ticks
 
     def __call__(self, t_s: float) -> float:
-        # a tick that lands on a sample time takes that sample (1 ns of slack for the rounding
-        # of k * T against the logged times)
-        i = int(np.searchsorted(self.elapsed_s, t_s + 1e-9, side="right")) - 1
-        return float(self.values_rad[max(i, 0)])
+        held = self._held.get(t_s)
+        if held is None:
+            # a tick that lands on a sample time takes that sample (1 ns of slack for the
+            # rounding of k * T against the logged times)
+            i = int(np.searchsorted(self.elapsed_s, t_s + 1e-9, side="right")) - 1
+            held = self._held[t_s] = float(self.values_rad[max(i, 0)])
+        return held
 
 
 def log_scenario(log: MeasuredLog, *, inner_period_s: float = 0.01, outer_period_s: float = 1.0,
@@ -306,6 +315,28 @@ def noise_sigma(y: np.ndarray) -> float:
     return float(np.median(np.abs(d2 - np.median(d2))) / 0.6744897501960817 / math.sqrt(6.0))
 
 
+NOISE_SPEC = FieldSpec("number", "-", "sensor noise sigma of a channel, in its unit",
+                       (0.0, math.inf, True, False))
+
+
+def parse_noise(text: str) -> dict[str, float]:
+    """``"azimuth_deg=0.1,pressure_MPa=0.2"`` as {column: sigma} (the column's unit; its range
+    is checked by :func:`fit_log`); InputError for an entry that is not COLUMN=NUMBER."""
+    out: dict[str, float] = {}
+    for item in (x.strip() for x in text.split(",")):
+        if not item:
+            continue
+        column, sep, value = item.partition("=")
+        try:
+            if not (sep and column.strip()):
+                raise ValueError(item)
+            out[column.strip()] = float(value)
+        except ValueError:
+            raise InputError(f"noise {item!r}: give COLUMN=SIGMA in the column's unit "
+                             "(azimuth_deg=0.05)") from None
+    return out
+
+
 def channel_scale(values: np.ndarray) -> tuple[float, float, float]:
     """(scale, noise sigma, span) of a channel. The scale that divides its residuals is its
     noise sigma (:func:`noise_sigma`: the maximum-likelihood weight), but at least
@@ -347,6 +378,7 @@ class ChannelFit:
     scale_si: float
     noise_si: float
     span_si: float
+    noise_given: bool = False  # the noise was given (``fit_log(noise=...)``), not estimated
 
     @property
     def residual_si(self) -> np.ndarray:
@@ -434,14 +466,30 @@ def fit_log(
     *,
     engine: str = "compiled",
     max_evaluations: int = 300,
+    noise: Mapping[str, float] | None = None,
     progress: Callable[[int, float], None] | None = None,
 ) -> LogFitResult:
     """Fit ``unknowns`` (start: their values in ``p``) to ``log`` run as ``scenario``
     (:func:`log_scenario`). ``max_evaluations`` bounds the model runs, the Jacobian's
-    included; ``progress(evaluations, cost)`` after each valid one."""
+    included; ``noise`` {column: sigma in its unit} replaces the estimated noise of those
+    channels (a log filtered before logging: :func:`channel_scale`); ``progress(evaluations,
+    cost)`` after each valid one."""
     check_step_size(scenario)
+    healthy_count(p, scenario.healthy_motors)  # refused now, not as every trial's error
     setpoint = HeldSetpoint(log.elapsed_s, log.setpoint.values)
-    scales = [channel_scale(ch.values) for ch in log.channels]
+    given = dict(noise or {})
+    unknown = sorted(set(given) - {ch.column for ch in log.channels})
+    if unknown:
+        raise InputError(f"noise given for {unknown[0]!r}, which is not a fitted column of "
+                         f"{log.source} (fitted: {', '.join(ch.column for ch in log.channels)})")
+    scales: list[tuple[float, float, float, bool]] = []
+    for ch in log.channels:
+        scale, estimated, span = channel_scale(ch.values)
+        if ch.column in given:
+            sigma = check_value(given[ch.column], NOISE_SPEC._replace(unit=ch.unit),
+                                f"noise of {ch.column}", InputError)
+            scale = estimated = sigma * ch.factor
+        scales.append((scale, estimated, span, ch.column in given))
 
     def model(q: SlewingParams) -> SlewingRun:
         return simulate(q, scenario, setpoint, engine=engine)

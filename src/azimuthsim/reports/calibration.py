@@ -120,16 +120,19 @@ def fit_report_markdown(result: LogFitResult, data: str, files: LogFitFiles) -> 
     rows = []
     for c in result.channels:
         ch = c.channel
-        rows.append([ch.column, ch.unit, float(ch.to_log_unit(c.noise_si)),
+        noise = f"{float(ch.to_log_unit(c.noise_si)):.4g}" + (" (given)" if c.noise_given
+                                                                else "")
+        rows.append([ch.column, ch.unit, noise,
                      float(ch.to_log_unit(c.scale_si)), float(ch.to_log_unit(c.rms_si)),
                      float(ch.to_log_unit(c.max_si)), c.nrms,
                      "POOR" if c.nrms > POOR_FIT_NRMS else "ok"])
-    lines.append(io.markdown_table(["channel", "unit", "noise (estimated)", "scale", "RMS",
+    lines.append(io.markdown_table(["channel", "unit", "noise", "scale", "RMS",
                                     "max abs residual", "normalised RMS", "verdict"], rows))
     lines += [
         "Residual = model - measured at the log's times. Each channel's scale is its noise "
         "sigma estimated from the second differences of the log (median absolute deviation), "
-        f"but at least {SPAN_FLOOR_FRACTION:g} of its span; normalised RMS = RMS / scale, "
+        f"but at least {SPAN_FLOOR_FRACTION:g} of its span, or the sigma given with --noise; "
+        "normalised RMS = RMS / scale, "
         f"about 1 for a model that explains the channel to within its noise. The fit is poor "
         f"when a channel's normalised RMS exceeds {POOR_FIT_NRMS:g} (docs/calibration.md).",
         "",
@@ -172,5 +175,6 @@ def summary_text(result: LogFitResult, files: LogFitFiles) -> str:
     for e in result.estimates:
         sigma, rel = _sigma_text(e.sigma, e.value)
         bound = f" (at {e.at_bound} bound)" if e.at_bound else ""
-        lines.append(f"  {e.name} = {e.value:.6g} +- {sigma} {e.unit} ({rel}){bound}")
+        unit = "" if e.unit == "-" else f" {e.unit}"
+        lines.append(f"  {e.name} = {e.value:.6g} +- {sigma}{unit} ({rel}){bound}")
     return "\n".join(lines)
