@@ -221,6 +221,7 @@ def test_a_log_it_cannot_use_is_refused_in_one_line(tmp_path: Path, make: object
 FILE_CASES = [
     ("no such file", None, "log file not found"),
     ("empty", "# only a comment\n\n", "empty"),
+    ("semicolons", "time_s;setpoint_deg;azimuth_deg\n0;0;0\n", "separated by commas"),
     ("ragged row", "time_s,setpoint_deg,azimuth_deg\n0,0,0\n0.1,0\n", "line 3: 2 fields"),
     ("not a number", "time_s,setpoint_deg,azimuth_deg\n0,0,0\n0.1,zero,0\n",
      "setpoint_deg = 'zero' is not a number"),

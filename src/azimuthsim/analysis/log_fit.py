@@ -228,7 +228,7 @@ def read_log(path: Path) -> MeasuredLog:
         raise InputError(f"log file not found: {path}")
     io.check_memory(path.stat().st_size * LOG_BYTES_PER_BYTE, f"reading the log {path}")
     try:
-        text = path.read_text("utf-8")
+        text = path.read_text("utf-8-sig")  # a spreadsheet's byte-order mark is dropped
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"cannot read log {path}: {exc}") from None
     lines = [(n, ln) for n, ln in enumerate(text.splitlines(), 1)
@@ -238,6 +238,8 @@ def read_log(path: Path) -> MeasuredLog:
                          "rows of numbers)")
     rows = list(csv.reader(ln for _n, ln in lines))
     header = [h.strip() for h in rows[0]]
+    if len(header) == 1 and any(sep in header[0] for sep in ";\t"):
+        raise InputError(f"{path} line {lines[0][0]}: the columns must be separated by commas")
     used, _ignored = _classify(header, str(path))
     wanted = {c for c, _u in used.values()}
     index = {name: j for j, name in enumerate(header) if name in wanted}
