@@ -276,9 +276,9 @@ def calibrate(
     ] = None,
     unknowns: Annotated[
         str | None, typer.Option("--unknowns", help="With --data: the parameters to fit, "
-                                 "comma-separated section.field (default: pump.swash_limit_rad,"
-                                 "pump.swash_time_constant_s,pump.flow_limit_m3_per_s,"
-                                 "motor.coulomb_friction_coefficient).")
+                                 "comma-separated section.field, e.g. pump.swash_limit_rad "
+                                 "(default: the swash range and lag, the flow limit and the "
+                                 "Coulomb friction; docs/calibration.md).")
     ] = None,
     load_torque_Nm: Annotated[
         float | None, typer.Option("--load-torque-Nm", help="With --data: the load torque T_L "
