@@ -143,8 +143,7 @@ def test_dp_compare_table(tmp_path: Path) -> None:
     code, _, err = invoke("dp-compare", "--scenario", "station-keeping", "--duration-s",
                                "250", "--out", str(out))
     assert code == 0, err
-    lines = [ln for ln in (out / "comparison.csv").read_text().strip().splitlines()
-             if not ln.startswith("# ")]  # the header lines: what made the table
+    lines = (out / "comparison.csv").read_text().strip().splitlines()  # plain CSV
     assert lines[0].startswith("configuration,")
     assert [ln.split(",")[0] for ln in lines[1:]] == [
         "ideal/pinv", "hydraulic/pinv", "hydraulic/qp", "hydraulic/qp-slew"]

@@ -150,13 +150,11 @@ def test_every_output_records_seed_parameter_sets_and_version(tmp_path: Path) ->
                           "7", "--out", str(cmp_out))
     assert code == 0, err
     lines = (cmp_out / "comparison.csv").read_text().splitlines()
-    header = [ln for ln in lines if ln.startswith("# ")]
-    assert f"# azimuthsim: {__version__}" in header and "# seed: 7" in header
-    assert any(ln.startswith("# slewing_params: ") and "fs3510-realistic" in ln
-               for ln in header)
-    assert any(ln.startswith("# configurations: ") and "hydraulic/qp-slew" in ln
-               for ln in header)
-    assert lines[len(header)].startswith("configuration,")  # the table follows the header
+    assert lines[0].startswith("configuration,")  # a plain CSV: the header line first
+    made = json.loads((cmp_out / "comparison.csv.json").read_text())  # its sidecar
+    assert made["azimuthsim"] == __version__ and made["seed"] == 7
+    assert set(made["slewing_params"].values()) == {"fs3510-realistic"}
+    assert "hydraulic/qp-slew" in made["configurations"]
     assert "seed: 7" in (cmp_out / "comparison.md").read_text()
 
 

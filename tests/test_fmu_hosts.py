@@ -22,6 +22,7 @@ semantics apart.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import shutil
@@ -244,10 +245,11 @@ def test_the_osp_example_runs_in_a_fresh_process(tmp_path: Path) -> None:
     assert "paper's scheme" in osp_lines[1] and "hold semantics" in osp_lines[1]
     png = tmp_path / "osp_vs_native.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    header = next(ln for ln in (tmp_path / "osp_azimuth.csv").read_text().splitlines()
-                  if not ln.startswith("#"))
+    header = (tmp_path / "osp_azimuth.csv").read_text().splitlines()[0]  # no comment lines
     assert header.startswith(
         "time_s,native_delay_1_azimuth_deg,native_delay_0_azimuth_deg,libcosim_azimuth_deg")
+    made = json.loads((tmp_path / "osp_azimuth.csv.json").read_text())  # its sidecar
+    assert made["azimuthsim"] == azimuthsim.__version__ and made["params"] == "fs3510-paper"
 
 
 # A minimal FMI 2.0 importer in C, standing in for hosts that are not Python (OSP's cosim, ...):

@@ -242,8 +242,9 @@ def test_dp_capability_and_monte_carlo_reports(tmp_path: Path, scheduler: str) -
     out = tmp_path / "cap"
     result = run_study(cap, out, scheduler=scheduler)
     assert result.stats.computed == 8 and result.stats.failed == 0
-    lines = [ln for ln in (out / "capability.csv").read_text().splitlines()
-             if not ln.startswith("#")]
+    lines = (out / "capability.csv").read_text().splitlines()  # plain CSV, no comment lines
+    made = json.loads((out / "capability.csv.json").read_text())  # what made it: the sidecar
+    assert made["study"] == cap.name and "largest beaufort" in made["description"]
     assert lines[0].startswith("thruster_lost,environment_heading_deg,beaufort_limit,"
                                "wind_speed_m_per_s")
     assert len(lines) == 1 + 4
@@ -269,7 +270,7 @@ def test_dp_capability_and_monte_carlo_reports(tmp_path: Path, scheduler: str) -
     assert len(summary(out)) == 40
     for name in ("monte-carlo-histograms.png", "monte-carlo-boxplots.png"):
         assert (out / name).read_bytes()[:4] == b"\x89PNG"
-    stats = [ln.split(",") for ln in (out / "monte-carlo.csv").read_text().splitlines()
-             if not ln.startswith("#")]
+    stats = [ln.split(",") for ln in (out / "monte-carlo.csv").read_text().splitlines()]
+    assert json.loads((out / "monte-carlo.csv.json").read_text())["seed"] == 3
     mean = float(stats[1][stats[0].index("mean")])
     assert 1.7 < mean < 2.3

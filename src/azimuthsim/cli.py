@@ -135,15 +135,24 @@ def step(
         typer.echo(f"azimuthsim: warning: the load torque {load_torque_Nm:g} N*m exceeds the "
                    f"{hold:g} N*m the healthy motors can hold (p_max D_M): the thruster is "
                    "back-driven", err=True)
+    sidecar = io.csv_sidecar(out)  # what made the CSV (no randomness: no seed)
+    io.check_output_file(sidecar)
+    made = {"command": "step", "azimuthsim": __version__, "params": p.name,
+            "params_source": params, "target_deg": target_deg, "initial_deg": initial_deg,
+            "optimize": not no_optimize, "duration_s": duration_s,
+            "outer_period_s": outer_period_s, "inner_period_s": inner_period_s,
+            "load_torque_Nm": load_torque_Nm, "healthy_motors": healthy_count(p, healthy_motors),
+            "command_delay_periods": command_delay_periods, "engine": engine}
     run = simulate_step(p, scenario, engine=engine)
     raise_if_interrupted()
-    # the CSV and the PNG appear together or not at all
-    with io.atomic_files(*([out] if plot is None else [out, plot])) as staged:
-        io.write_csv(staged[0], run_table(run))
+    # the CSV, its sidecar and the PNG appear together or not at all
+    with io.atomic_files(out, sidecar, *([] if plot is None else [plot])) as staged:
+        io.write_text(staged[0], io.table_to_csv_text(run_table(run)))
+        io.write_json(staged[1], made)
         if plot is not None:
             from azimuthsim.plots.paper_figures import write_run_figure
 
-            write_run_figure(run, staged[1],
+            write_run_figure(run, staged[2],
                              f"{p.name}: {initial_deg:g} deg -> {target_deg:g} deg")
         raise_if_interrupted()
     s = summary(run)
@@ -205,6 +214,9 @@ def constraints(
     if out.is_dir():
         out = out / "constraints.csv"  # a folder: the table goes into it
     check_out_file(out, ".csv")
+    from azimuthsim import io
+
+    io.check_output_file(io.csv_sidecar(out))  # the table's provenance sidecar
     from azimuthsim.analysis.constraints import DEFAULT_TURNS_DEG, slew_constraints
     from azimuthsim.params import load_params
     from azimuthsim.reports.paper import constraints_outputs
@@ -217,7 +229,7 @@ def constraints(
             outer_period_s=outer_period_s, tolerance_rad=math.radians(tolerance_deg),
             progress=lambda deg: prog.update(task, advance=1, description=f"{deg:g} deg"),
         )
-    text = constraints_outputs(c, out)
+    text = constraints_outputs(c, out, {"command": "constraints", "params_source": params})
     typer.echo(text)
 
 

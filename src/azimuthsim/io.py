@@ -296,19 +296,18 @@ def write_text(path: Path, text: str) -> Path:
 
 
 def write_json(path: Path, data: Any) -> Path:
-    return write_text(path, json.dumps(data, indent=2, sort_keys=True, allow_nan=False) + "\n")
+    return write_text(path, _json_text(data))
 
 
-def table_to_csv_text(columns: Mapping[str, Sequence[Any] | np.ndarray],
-                      comments: Sequence[str] = ()) -> str:
-    """CSV text of equal-length columns (floats exact, as repr); ``# `` comment lines first."""
+def table_to_csv_text(columns: Mapping[str, Sequence[Any] | np.ndarray]) -> str:
+    """CSV text of equal-length columns (floats exact, as repr): a header line of the column
+    names, then the rows, nothing else, so that ``pandas.read_csv(path)`` reads it with no
+    options (what made the table goes into a sidecar, :func:`write_csv`)."""
     names = list(columns)
     lengths = {len(columns[n]) for n in names}
     if len(lengths) > 1:
         raise ValueError(f"columns differ in length: {sorted(lengths)}")
     buf = io.StringIO()
-    for c in comments:
-        buf.write(f"# {c}\n")
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(names)
     cols = [np.asarray(columns[n]) if isinstance(columns[n], np.ndarray) else columns[n]
@@ -327,9 +326,51 @@ def _cell(v: Any) -> str:
     return str(v)
 
 
+SIDECAR_SUFFIX = ".json"
+"""A CSV's provenance sidecar is ``<name>.csv.json`` beside it (:func:`csv_sidecar`)."""
+
+
+def csv_sidecar(path: Path) -> Path:
+    """The provenance sidecar of CSV file ``path``: ``<name>.csv.json`` in the same folder."""
+    path = Path(path)
+    return path.with_name(path.name + SIDECAR_SUFFIX)
+
+
+def _json_text(data: Any) -> str:
+    return json.dumps(data, indent=2, sort_keys=True, allow_nan=False) + "\n"
+
+
 def write_csv(path: Path, columns: Mapping[str, Sequence[Any] | np.ndarray],
-              comments: Sequence[str] = ()) -> Path:
-    return write_text(path, table_to_csv_text(columns, comments))
+              meta: Mapping[str, Any] | None = None) -> Path:
+    """Write a table as plain CSV (:func:`table_to_csv_text`). With ``meta`` (what made the
+    table: version, parameter set, seed, what the columns mean), also its sidecar
+    :func:`csv_sidecar` as JSON; the two appear together or not at all (:func:`atomic_files`)."""
+    path = Path(path)
+    text = table_to_csv_text(columns)
+    if meta is None:
+        return write_text(path, text)
+    side = _json_text(dict(meta))  # refuses non-JSON metadata before anything is written
+    with atomic_files(path, csv_sidecar(path)) as (tmp_csv, tmp_json):
+        write_text(tmp_csv, text)
+        write_text(tmp_json, side)
+    return path
+
+
+PANDAS_EXTRA = "pandas"
+"""The optional-dependency extra that brings pandas: ``pip install 'azimuthsim[pandas]'``."""
+
+
+def dataframe(columns: Mapping[str, Sequence[Any] | np.ndarray]) -> Any:
+    """A pandas DataFrame of equal-length columns, in their order (the ``to_dataframe`` of
+    runs). pandas is optional: without it, an ImportError that names the extra to install."""
+    import importlib
+
+    try:
+        pd = importlib.import_module("pandas")
+    except ImportError:
+        raise ImportError(f"a DataFrame needs pandas, an optional dependency: pip install "
+                          f"'azimuthsim[{PANDAS_EXTRA}]' (or pip install pandas)") from None
+    return pd.DataFrame({k: np.asarray(v) for k, v in columns.items()})
 
 
 def markdown_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:

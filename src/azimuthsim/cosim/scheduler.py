@@ -15,10 +15,11 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from azimuthsim import io
+from azimuthsim import io, units
 from azimuthsim.errors import DivergenceError, InputError, finite_number
 from azimuthsim.params.schema import SlewingParams
 from azimuthsim.slewing.kernels import StepLoop, step_loop
@@ -93,6 +94,29 @@ class SlewingRun:
     swash_command_rad: np.ndarray
     delta_beta_rad: np.ndarray
     steering_target_rad: np.ndarray
+
+    def edge_table(self) -> dict[str, np.ndarray]:
+        """The run's tidy table in edge units, the unit in each column's name: the columns of
+        ``azimuthsim step``'s CSV (cosim.recorder.run_table, STEP_COLUMNS) and of
+        :meth:`to_dataframe`."""
+        return {
+            "time_s": self.time_s,
+            "setpoint_deg": units.rad_to_deg(self.setpoint_rad),
+            "azimuth_deg": units.rad_to_deg(self.azimuth_rad),
+            "slew_rate_rpm": units.rad_per_s_to_rpm(self.slew_rate_rad_per_s),
+            "motor_speed_rpm": units.rad_per_s_to_rpm(self.motor_speed_rad_per_s),
+            "flow_L_per_s": units.m3_per_s_to_l_per_s(self.pump_flow_m3_per_s),
+            "pressure_MPa": units.pa_to_mpa(self.pressure_Pa),
+            "motor_torque_Nm": self.motor_torque_Nm,
+            "swash_fraction": self.swash_fraction,
+        }
+
+    def to_dataframe(self) -> Any:
+        """The run as a pandas DataFrame, one row per inner tick: the columns of ``azimuthsim
+        step``'s CSV (:meth:`edge_table`: ``time_s``, ``azimuth_deg``, ``pressure_MPa``, ...).
+        pandas is an optional dependency (``pip install 'azimuthsim[pandas]'``); without it,
+        an ImportError saying so."""
+        return io.dataframe(self.edge_table())
 
 
 RUN_BYTES_PER_TICK = 256

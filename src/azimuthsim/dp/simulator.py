@@ -37,7 +37,7 @@ import math
 import mmap
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -84,6 +84,16 @@ class DPRun:
     allocator: str
     columns: dict[str, np.ndarray]  # SI, one row per vessel tick
     thruster_names: tuple[str, ...]
+
+    def to_dataframe(self) -> Any:
+        """The run as a pandas DataFrame, one row per vessel tick: the columns of ``azimuthsim
+        dp``'s timeseries.parquet, in edge units named in the column (``time_s``, ``x_m``,
+        ``AZ1-port_azimuth_deg``, ``..._thrust_kN``; dp.edge_units.edge_block). Empty for a run
+        whose rows went to sinks. pandas is an optional dependency (``pip install
+        'azimuthsim[pandas]'``); without it, an ImportError saying so."""
+        from azimuthsim.dp.edge_units import edge_block
+
+        return io.dataframe(edge_block(self.columns))
 
 
 ENGINES = ("compiled", "python")

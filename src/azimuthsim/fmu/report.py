@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from azimuthsim import io, units
+from azimuthsim import __version__, io, units
 from azimuthsim.cosim.scheduler import SlewingRun, StepScenario, simulate_step
 from azimuthsim.fmu.build import build_controller_fmu, build_thruster_fmu
 from azimuthsim.fmu.hosts import (
@@ -166,7 +166,7 @@ def osp_example(structure: Path, out_dir: Path, *, params: SlewingParams | str |
     title = "OSP (libcosim): thruster FMU every 0.01 s + controller FMU every 1 s"
     figure = _osp_figure(osp, engine, scheme, p, title)
     return _finish(out_dir, "osp", (engine, scheme), (osp, jacobi, gauss_seidel), comparisons,
-                   title, figure)
+                   title, figure, params_name=p.name)
 
 
 def fmpy_example(out_dir: Path, *, params: SlewingParams | str | Path = "fs3510-paper",
@@ -188,11 +188,12 @@ def fmpy_example(out_dir: Path, *, params: SlewingParams | str | Path = "fs3510-
     comparisons = tuple(compare(r, native, like_for_like=True) for r in runs)
     title = "fmpy: thruster FMU alone, outer loop inside"
     return _finish(out_dir, "fmpy", (native,), runs, comparisons, title,
-                   _fmpy_figure(native, runs, title))
+                   _fmpy_figure(native, runs, title), params_name=p.name)
 
 
 def _finish(out_dir: Path, stem: str, natives: tuple[NativeCase, ...], runs: tuple[FmuRun, ...],
-            comparisons: tuple[Comparison, ...], title: str, figure: bytes) -> ExampleResult:
+            comparisons: tuple[Comparison, ...], title: str, figure: bytes, *,
+            params_name: str) -> ExampleResult:
     s = natives[0].scenario
     csv_path = out_dir / f"{stem}_azimuth.csv"
     columns: dict[str, np.ndarray] = {"time_s": natives[0].run.time_s}
@@ -201,14 +202,16 @@ def _finish(out_dir: Path, stem: str, natives: tuple[NativeCase, ...], runs: tup
     for r in runs:
         if r.time_s.size == natives[0].run.time_s.size:
             columns[f"{_slug(r.host)}_azimuth_deg"] = units.rad_to_deg(r.azimuth_rad)
-    io.write_csv(csv_path, columns, comments=[
-        title, f"{math.degrees(s.target_rad):g} deg step from "
+    io.write_csv(csv_path, columns, meta={
+        "azimuthsim": __version__, "params": params_name, "description": title,
+        "scenario": f"{math.degrees(s.target_rad):g} deg step from "
         f"{math.degrees(s.initial_azimuth_rad):g} deg, T_in = {s.inner_period_s:g} s, "
-        f"T_out = {s.outer_period_s:g} s; native_delay_N: the native run with the outer "
-        "command delayed N outer periods (StepScenario.command_delay_periods)"])
+        f"T_out = {s.outer_period_s:g} s", "columns": "native_delay_N: the native run with the "
+        "outer command delayed N outer periods (StepScenario.command_delay_periods)"})
     png_path = out_dir / f"{stem}_vs_native.png"
     io.write_bytes(png_path, figure)
-    return ExampleResult(natives, runs, comparisons, (csv_path, png_path),
+    return ExampleResult(natives, runs, comparisons,
+                         (csv_path, io.csv_sidecar(csv_path), png_path),
                          comparison_text(list(comparisons)))
 
 

@@ -6,7 +6,8 @@ written while the run goes on, one row group per dp.simulator.CHUNK_ROWS rows
 (:class:`ParquetSink`); metrics.json the metrics of azimuthsim.dp.metrics, accumulated on the
 fly; PNG plots drawn from a decimated copy of the series (at most :data:`PLOT_ROWS` rows).
 Every output records what made it (:func:`run_metadata`: seed, parameter sets, version): in
-the parquet file's key-value metadata, in metrics.json, in the comment lines of a CSV. The
+the parquet file's key-value metadata, in metrics.json, in a CSV's sidecar ``<name>.csv.json``
+(io.write_csv; the CSV itself is plain, for ``pandas.read_csv`` with no options). The
 commands write into a staged folder (io.staged_folder): all or nothing.
 """
 
@@ -22,7 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from azimuthsim import __version__, io, units
+from azimuthsim import __version__, io
+from azimuthsim.dp.edge_units import edge_block
 from azimuthsim.dp.metrics import MetricsAccumulator, dp_metrics
 from azimuthsim.dp.scenario import DPScenario
 from azimuthsim.dp.simulator import DPRun, RowSink, run_options, simulate_dp
@@ -65,31 +67,6 @@ def run_metadata(sc: DPScenario, *, seed: int, duration_s: float,
 def _meta_text(meta: Mapping[str, Any]) -> dict[str, str]:
     return {k: (v if isinstance(v, str) else json.dumps(v, sort_keys=True))
             for k, v in meta.items()}
-
-
-def edge_block(columns: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """SI columns -> edge units, renaming the unit suffix."""
-    out: dict[str, np.ndarray] = {}
-    for name, v in columns.items():
-        if name.endswith("_rad_per_s"):
-            out[name[: -len("_rad_per_s")] + "_deg_per_s"] = units.rad_to_deg(v)
-        elif name.endswith("_rad"):
-            out[name[: -len("_rad")] + "_deg"] = units.rad_to_deg(v)
-        elif name.endswith("_Pa"):
-            out[name[: -len("_Pa")] + "_MPa"] = units.pa_to_mpa(v)
-        elif name.endswith("_load_torque_Nm"):  # at the motor shaft: tens of N*m
-            out[name] = v
-        elif name.endswith("_Nm"):
-            out[name[: -len("_Nm")] + "_kNm"] = v / 1e3
-        elif name.endswith("_N"):
-            out[name[: -len("_N")] + "_kN"] = v / 1e3
-        elif name.endswith("_W"):
-            out[name[: -len("_W")] + "_kW"] = v / 1e3
-        elif name.endswith("_available"):
-            out[name] = v.astype(bool)
-        else:
-            out[name] = v
-    return out
 
 
 def edge_columns(run: DPRun) -> dict[str, np.ndarray]:
@@ -265,12 +242,13 @@ COMPARE_METRICS = ("rms_position_error_m", "max_position_error_m", "max_heading_
 
 def comparison_outputs(runs: Sequence[DPRun], out_dir: Path,
                        meta: Mapping[str, Any] | None = None) -> tuple[list[Path], str]:
-    """comparison.csv (``meta`` in its ``# `` comment lines first), comparison.md (``meta`` in
-    a line), comparison.png."""
+    """comparison.csv (plain CSV) with ``meta`` in its sidecar comparison.csv.json,
+    comparison.md (``meta`` in a line), comparison.png."""
     from azimuthsim.plots.dp_figures import render_comparison
 
     rows = [dp_metrics(r) for r in runs]
-    made = [f"{k}: {v}" for k, v in _meta_text(meta or {"azimuthsim": __version__}).items()]
+    made_by = dict(meta or {"azimuthsim": __version__})
+    made = [f"{k}: {v}" for k, v in _meta_text(made_by).items()]
     labels = [f"{r.thrusters_mode}/{r.allocator}" for r in runs]
     png = render_comparison(runs, rows)
     cols: dict[str, Any] = {"configuration": labels}
@@ -285,7 +263,7 @@ def comparison_outputs(runs: Sequence[DPRun], out_dir: Path,
                                for lb, row in zip(labels, rows, strict=True)])
           + "\n" + summary + "\n")
     out_dir.mkdir(parents=True, exist_ok=True)
-    files = [io.write_csv(out_dir / "comparison.csv", cols, comments=made),
+    files = [io.write_csv(out_dir / "comparison.csv", cols, meta=made_by),
              io.write_text(out_dir / "comparison.md", md),
              io.write_bytes(out_dir / "comparison.png", png)]
     return files, md

@@ -7,9 +7,10 @@ result set behind; each file itself is written atomically (azimuthsim.io).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from azimuthsim import __version__, io, units
 from azimuthsim.analysis.comparison import (
@@ -94,8 +95,11 @@ def paper_report(
     return PaperReport(runs, rows, passed, files, text)
 
 
-def constraints_outputs(c: SlewConstraints, out: Path) -> str:
-    """Write the constraints CSV (edge units) and return the table as text."""
+def constraints_outputs(c: SlewConstraints, out: Path,
+                        meta: Mapping[str, Any] | None = None) -> str:
+    """Write the constraints CSV (edge units) with its sidecar ``<name>.csv.json`` (what made
+    it: version, parameter set, motors, load, period, tolerance, and ``meta``) and return the
+    table as text."""
     cols = {
         # the turns are a grid given in whole degrees: undo the deg -> rad -> deg round-off
         "turn_deg": [round(float(units.rad_to_deg(r.turn_rad)), 9) for r in c.turns],
@@ -108,7 +112,10 @@ def constraints_outputs(c: SlewConstraints, out: Path) -> str:
         "mean_slew_rate_deg_per_s": [float(units.rad_to_deg(c.mean_slew_rate_rad_per_s(r)))
                                      for r in c.turns],
     }
-    io.write_csv(out, cols)
+    io.write_csv(out, cols, meta={
+        "azimuthsim": __version__, "params": c.params_name, "healthy_motors": c.healthy_motors,
+        "load_torque_Nm": c.load_torque_Nm, "outer_period_s": c.outer_period_s,
+        "tolerance_deg": float(units.rad_to_deg(c.tolerance_rad)), **(meta or {})})
     head = [
         f"slew constraints for {c.params_name} ({c.healthy_motors} healthy motors, load "
         f"{c.load_torque_Nm:g} N*m, turn complete within "

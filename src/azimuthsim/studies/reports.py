@@ -19,12 +19,22 @@ from typing import Any
 
 import numpy as np
 
+from azimuthsim import __version__, units
 from azimuthsim import io as aio
-from azimuthsim import units
 from azimuthsim.studies.cases import Case
 from azimuthsim.studies.drivers import BisectionState
 from azimuthsim.studies.spec import StudySpec
 from azimuthsim.studies.store import CaseRecord
+
+
+def _made(spec: StudySpec, description: str) -> dict[str, Any]:
+    """A table's sidecar (io.write_csv): what the columns mean and what made them (version,
+    study, its spec file, the random draws' seed where there are draws)."""
+    made: dict[str, Any] = {"azimuthsim": __version__, "study": spec.name,
+                            "source": spec.source, "description": description}
+    if spec.random is not None:
+        made["seed"] = spec.random.rng_seed
+    return made
 
 
 def _value_label(k: str, v: Any) -> str:
@@ -87,8 +97,8 @@ def envelope_report(spec: StudySpec, cases: list[Case], records: dict[str, CaseR
             "time_to_90_percent_s", "peak_slew_rate_deg_per_s", "mean_slew_rate_deg_per_s")
     files.append(aio.write_csv(out / "envelope.csv", {
         k: [("" if r[k] is None else r[k]) for r in rows] for k in cols},
-        comments=[f"{spec.name}: time to complete = within tolerance of the target and staying "
-                  "there (inf: not within the simulated time)"]))
+        meta=_made(spec, "time to complete = within tolerance of the target and staying "
+                   "there (inf: not within the simulated time)")))
 
     panels = sorted({r["panel"] for r in rows}, key=lambda v: (v is None, v or 0.0))
     lines = list(dict.fromkeys(r["line"] for r in rows))
@@ -191,9 +201,9 @@ def capability_report(spec: StudySpec, states: list[BisectionState], out: Path) 
     cols = [k for k in rows[0] if k != "curve"] if rows else []
     limits_text = ", ".join(f"{m} <= {v:g}" for m, v in b.limits)
     files.append(aio.write_csv(out / "capability.csv", {k: [r[k] for r in rows] for k in cols},
-                               comments=[f"{spec.name}: largest {b.parameter} with {limits_text}"
-                                         f", bisection in [{b.low:g}, {b.high:g}], {b.steps} "
-                                         f"probes (resolution {b.resolution:g})"]))
+                               meta=_made(spec, f"largest {b.parameter} with {limits_text}"
+                                          f", bisection in [{b.low:g}, {b.high:g}], {b.steps} "
+                                          f"probes (resolution {b.resolution:g})")))
     curves = list(dict.fromkeys(r["curve"] for r in rows))
     dirs = sorted({r[direction] for r in rows})
     beaufort = b.parameter == "beaufort"
@@ -297,7 +307,7 @@ def monte_carlo_report(spec: StudySpec, cases: list[Case], records: dict[str, Ca
             for h, v in zip(header, line, strict=True):
                 csv_cols[h].append(v)
     files = [aio.write_csv(out / "monte-carlo.csv", csv_cols,
-                           comments=[f"{spec.name}: statistics over the random draws, per group"]),
+                           meta=_made(spec, "statistics over the random draws, per group")),
              aio.write_text(out / "monte-carlo.md", aio.markdown_table(header, table))]
 
     n = len(spec.metrics)
