@@ -256,9 +256,14 @@ def _manifest_files(manifest: Path) -> set[str]:
 @contextmanager
 def atomic_files(*paths: Path) -> Iterator[tuple[Path, ...]]:
     """Write several files all or nothing: the caller writes to the temporary paths yielded
-    (beside each target); on success each replaces its target, on failure all are removed."""
+    (beside each target); on success each replaces its target, on failure all are removed.
+    A target that is a folder is refused before anything is written (a replace onto it
+    would fail after the earlier targets had been replaced)."""
     targets = [Path(p) for p in paths]
     temps: list[Path] = []
+    for t in targets:
+        if t.is_dir():
+            raise OutputError(f"output path {t} is a directory")
     try:
         for t in targets:
             parent = t.parent
