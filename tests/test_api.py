@@ -5,6 +5,7 @@ docs/api.md's code blocks run as written."""
 from __future__ import annotations
 
 import io as stdio
+import itertools
 import json
 import math
 import os
@@ -123,7 +124,7 @@ def test_turn_times_grow_with_the_angle(realistic_times: dict[int, dict[float, f
         assert list(times) == list(TURNS_DEG)
         t = [times[a] for a in TURNS_DEG]
         assert all(math.isfinite(x) and x > 0 for x in t)
-        assert all(b > a for a, b in zip(t, t[1:], strict=False))
+        assert all(b > a for a, b in itertools.pairwise(t))
 
 
 def test_large_turns_cruise_at_the_delivery_limited_rate(

@@ -240,7 +240,8 @@ def test_step_writes_its_csv_and_png_together(tmp_path: Path) -> None:
     ok = _run(["step", "--target-deg", "10", "--duration-s", "5", "--out", "run.csv",
                "--plot", "ok.png"], tmp_path)
     assert ok.returncode == 0, ok.stderr
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["ok.png", "run.csv", "run.png"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ok.png", "run.csv", "run.csv.json",
+                                                          "run.png"]
     assert math.isfinite(len((tmp_path / "run.csv").read_text()))
 
 
