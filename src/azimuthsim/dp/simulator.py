@@ -87,7 +87,7 @@ class DPRun:
 
     def to_dataframe(self) -> Any:
         """The run as a pandas DataFrame, one row per vessel tick: the columns of ``azimuthsim
-        dp``'s timeseries.parquet, in edge units named in the column (``time_s``, ``x_m``,
+        dp``'s timeseries.parquet, in edge units named in the column (``time_s``, ``north_m``,
         ``AZ1-port_azimuth_deg``, ``..._thrust_kN``; dp.edge_units.edge_block). Empty for a run
         whose rows went to sinks. pandas is an optional dependency (``pip install
         'azimuthsim[pandas]'``); without it, an ImportError saying so."""
