@@ -178,9 +178,10 @@ def provenance(csv_path: Path) -> dict[str, Any]:
     raise AssertionError(f"{csv_path}: no sidecar and no run manifest")
 
 
-def check_plain_csvs(folder: Path, params: str) -> list[Path]:
+def check_plain_csvs(folder: Path, params: str | None) -> list[Path]:
     """Every CSV under ``folder`` reads with pandas.read_csv(path) and no options (a header of
-    named columns, no comment line, at least one row) and says what made it."""
+    named columns, no comment line, at least one row) and says what made it: the version and
+    the parameter set ``params`` (None: the caller checks the DP runs' own keys)."""
     paths = sorted(folder.rglob("*.csv"))
     assert paths
     for path in paths:
@@ -191,7 +192,8 @@ def check_plain_csvs(folder: Path, params: str) -> list[Path]:
         assert list(df.columns) == text.splitlines()[0].split(",")
         made = provenance(path)
         assert made.get("azimuthsim", made.get("version")) == __version__, path
-        assert made["params"] == params, path
+        if params is not None:
+            assert made["params"] == params, path
     return paths
 
 
@@ -238,6 +240,21 @@ def test_linear_csv_reads_plainly(tmp_path: Path) -> None:
     invoke("linear", "--out", str(tmp_path))
     (path,) = check_plain_csvs(tmp_path, "fs3510-paper")
     assert path.name == "linear_vs_nonlinear.csv"
+
+
+def test_dp_compare_csv_reads_plainly(tmp_path: Path) -> None:
+    text = (ROOT / "src/azimuthsim/dp/scenarios/station-keeping.toml").read_text()
+    assert "metrics_start_s = 200.0" in text
+    sc = tmp_path / "short.toml"  # metrics from 5 s: a 10 s comparison
+    sc.write_text(text.replace("metrics_start_s = 200.0", "metrics_start_s = 5.0"))
+    invoke("dp-compare", "--scenario", str(sc), "--duration-s", "10", "--seed", "5",
+           "--slewing-params", "fs3510-paper", "--out", str(tmp_path / "cmp"))
+    (path,) = check_plain_csvs(tmp_path / "cmp", None)
+    made = provenance(path)
+    assert path.name == "comparison.csv" and made["seed"] == 5
+    assert set(made["slewing_params"].values()) == {"fs3510-paper"}
+    assert pd.read_csv(path)["configuration"].tolist() == [
+        "ideal/pinv", "hydraulic/pinv", "hydraulic/qp", "hydraulic/qp-slew"]
 
 
 def test_a_csv_and_its_sidecar_are_written_together(tmp_path: Path) -> None:
@@ -302,7 +319,8 @@ def test_api_doc_block_runs(i: int, doc_session: _DocSession) -> None:
         assert list(ns["times"]) == [30.0, 60.0, 120.0]
     if "run_study(" in BLOCKS[i]:
         assert ns["result"].stats.failed == 0
-        assert (folder / "out/my-turns/envelope.csv").is_file()
+        (envelope,) = check_plain_csvs(folder / "out/my-turns", None)
+        assert envelope.name == "envelope.csv" and provenance(envelope)["study"] == "my-turns"
     if "build_thruster_fmu(" in BLOCKS[i]:
         assert (folder / ns["fmu"]).is_file()
     if "to_dataframe()" in BLOCKS[i] and "dp_df" in ns:
