@@ -208,6 +208,15 @@ def test_step_csv_and_its_sidecar(tmp_path: Path) -> None:
     assert sorted(p.name for p in (tmp_path / "step").iterdir()) == ["run.csv", "run.csv.json"]
 
 
+def test_a_sidecar_that_cannot_be_written_is_refused_before_the_run(tmp_path: Path) -> None:
+    (tmp_path / "run.csv.json").mkdir()
+    res = runner.invoke(app, ["step", "--target-deg", "10", "--duration-s", "1", "--out",
+                              str(tmp_path / "run.csv")])
+    assert res.exit_code == 2 and len(res.stderr.strip().splitlines()) == 1, res.stderr
+    assert "is a directory" in res.stderr and "wrote" not in res.stdout
+    assert [p.name for p in tmp_path.iterdir()] == ["run.csv.json"]
+
+
 def test_constraints_csv_and_its_sidecar(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
                                          ) -> None:
     """The command as it is, on three turns of 20 s instead of its 18 of 120 s (fast)."""
