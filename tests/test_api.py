@@ -129,17 +129,19 @@ def test_turn_times_grow_with_the_angle(realistic_times: dict[int, dict[float, f
 
 def test_large_turns_cruise_at_the_delivery_limited_rate(
         realistic_times: dict[int, dict[float, float]]) -> None:
-    """A large turn = accelerate, cruise at the ceiling w_max = Q_max / D_M / k (or the speed
-    limit), brake, settle: the extra 60 deg from 120 to 180 deg is pure cruise, so it takes
-    60 deg / w_max. The realistic set's leakage keeps the cruise 1.1 % (6 motors) to 4.4 %
-    (3 motors) below the ceiling: 5 % tolerance. No turn can beat the ceiling, and the
-    acceleration, braking and the 1 deg settling add well under a second (measured 0.3-0.7 s)."""
+    """A large turn = accelerate, cruise, brake, settle: the extra 60 deg from 120 to 180 deg
+    is pure cruise, so it takes 60 deg / the cruise rate (the peak slew rate of the 180 deg
+    turn) to within 1 % (the time grid is 0.01 s of ~4 s). The cruise rate is the ceiling
+    w_max = Q_max / D_M / k (here the controller's speed limit) less the leakage: measured
+    1.1 % (6 motors) and 4.4 % (3 motors) below it, 6 % allowed; no turn beats the ceiling,
+    and acceleration, braking and the 1 deg settling add well under a second (0.3-0.7 s)."""
     p = load_params("fs3510-realistic")
     for n, times in realistic_times.items():
-        ceiling = slew_constraints(p, turns_deg=(), healthy_motors=n
-                                   ).flow_limited_slew_rate_rad_per_s
-        cruise_s = times[180.0] - times[120.0]
-        assert cruise_s == pytest.approx(math.radians(60.0) / ceiling, rel=0.05)
+        c = slew_constraints(p, turns_deg=(180.0,), healthy_motors=n, duration_s=20.0)
+        ceiling, cruise = c.flow_limited_slew_rate_rad_per_s, c.turns[0].peak_slew_rate_rad_per_s
+        assert 0.94 * ceiling <= cruise <= ceiling
+        assert times[180.0] - times[120.0] == pytest.approx(math.radians(60.0) / cruise,
+                                                            rel=0.01)
         for turn, t in times.items():
             assert t >= math.radians(turn) / ceiling
         assert times[180.0] - math.pi / ceiling < 1.0
