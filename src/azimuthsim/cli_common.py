@@ -11,10 +11,12 @@ from functools import wraps
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
 
+import click
 import typer
 from typer.core import TyperGroup
 
 from azimuthsim.errors import AzimuthsimError, finite_number
+from azimuthsim.io import FIGURE_FORMATS
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -29,6 +31,13 @@ HealthyOpt = Annotated[
 ]
 LoadTorqueOpt = Annotated[
     float, typer.Option("--load-torque-Nm", help="Load torque T_L at the motor shaft, N*m.")
+]
+FormatOpt = Annotated[
+    str, typer.Option("--format", click_type=click.Choice(FIGURE_FORMATS),
+                      help="Figure file format (the files get its suffix).")
+]
+NoPlotsOpt = Annotated[
+    bool, typer.Option("--no-plots", help="Write the data and tables only, no figures.")
 ]
 
 
@@ -149,13 +158,13 @@ def finite(name: str, value: float) -> float:
     return finite_number(value, name)
 
 
-def check_out_file(out: Path, suffix: str) -> None:
+def check_out_file(out: Path, suffix: str, option: str = "--out") -> None:
     """Refuse an output file that could not be written, before any work (a wrong suffix, a
     folder, a missing or unwritable parent, a name too long: io.check_output_file)."""
     from azimuthsim import io
 
     if out.suffix.lower() != suffix:
-        fail(f"--out must name a {suffix} file, got {out}")
+        fail(f"{option} must name a {suffix} file, got {out}")
     io.check_output_file(out)
 
 

@@ -28,6 +28,9 @@ from azimuthsim.errors import InputError, OutputError
 
 TEMP_PREFIX = ".azs-"
 
+FIGURE_FORMATS = ("png", "svg", "pdf")
+"""The figure file formats every drawing command writes (``--format``; plots.common)."""
+
 
 def _temp_stem(path: Path) -> str:
     """``.azs-<12 hex digits of the name's sha256>``: the prefix of ``path``'s temporaries."""

@@ -1,14 +1,41 @@
-"""Shared figure plumbing: an Agg-backed Figure (no pyplot, no global backend switch) and its
-PNG bytes; files are written atomically by azimuthsim.io.write_bytes."""
+"""Shared figure plumbing: an Agg-backed Figure (no pyplot, no global backend switch), its bytes
+in one of :data:`azimuthsim.io.FIGURE_FORMATS` (PNG, SVG, PDF), and the thinning of long series
+for drawing. Files are written atomically by azimuthsim.io.write_bytes."""
 
 from __future__ import annotations
 
 import io
+import math
+from typing import Any
 
+import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from azimuthsim.errors import InputError
+from azimuthsim.io import FIGURE_FORMATS
+
 DPI = 120
+DEFAULT_FORMAT = "png"
+
+MAX_DRAWN_POINTS = 2000
+"""At most this many points per line are drawn (:func:`thin`); the data keep every sample."""
+
+# No creation dates in vector files: the same run gives the same bytes.
+_METADATA: dict[str, dict[str, Any]] = {"png": {}, "svg": {"Date": None},
+                                        "pdf": {"CreationDate": None}}
+
+
+def check_format(fmt: str) -> str:
+    """``fmt`` if it is one of :data:`FIGURE_FORMATS`, else an InputError naming them."""
+    if fmt not in FIGURE_FORMATS:
+        raise InputError(f"figure format {fmt!r} is not one of {', '.join(FIGURE_FORMATS)}")
+    return fmt
+
+
+def figure_name(stem: str, fmt: str) -> str:
+    """The file name of figure ``stem`` in format ``fmt`` (``track`` -> ``track.svg``)."""
+    return f"{stem}.{check_format(fmt)}"
 
 
 def new_figure(figsize: tuple[float, float], dpi: int = DPI) -> Figure:
@@ -17,10 +44,44 @@ def new_figure(figsize: tuple[float, float], dpi: int = DPI) -> Figure:
     return fig
 
 
-def png_bytes(fig: Figure, dpi: int = DPI) -> bytes:
+def figure_bytes(fig: Figure, fmt: str = DEFAULT_FORMAT, dpi: int = DPI) -> bytes:
+    """The figure saved as ``fmt`` (no tight-bbox pass: the constrained layout already fits);
+    the figure is cleared afterwards (it is registered nowhere else)."""
+    check_format(fmt)
     buf = io.BytesIO()
     try:
-        fig.savefig(buf, format="png", dpi=dpi)
+        fig.savefig(buf, format=fmt, dpi=dpi, metadata=_METADATA[fmt])
     finally:
-        fig.clear()  # drop the artists at once; the figure is registered nowhere else
+        fig.clear()  # drop the artists at once
     return buf.getvalue()
+
+
+def png_bytes(fig: Figure, dpi: int = DPI) -> bytes:
+    return figure_bytes(fig, "png", dpi)
+
+
+def thin_indices(y: np.ndarray, max_points: int = MAX_DRAWN_POINTS) -> np.ndarray:
+    """Indices of at most ``max_points`` samples of ``y`` that draw the same line at figure
+    resolution: the first and last sample and, in each of ``max_points // 2 - 1`` equal buckets,
+    the sample of the minimum and of the maximum (min/max decimation keeps every peak, which
+    taking every m-th sample does not)."""
+    y = np.asarray(y, dtype=float)
+    n = y.shape[0]
+    if n <= max_points:
+        return np.arange(n)
+    buckets = max(1, max_points // 2 - 1)
+    size = math.ceil(n / buckets)
+    padded = np.concatenate([y, np.full(buckets * size - n, y[-1])]).reshape(buckets, size)
+    base = np.arange(buckets) * size
+    # NaN gaps stay gaps: a bucket's NaN wins both argmin and argmax
+    lo = base + np.argmin(np.where(np.isnan(padded), -np.inf, padded), axis=1)
+    hi = base + np.argmax(np.where(np.isnan(padded), np.inf, padded), axis=1)
+    idx = np.unique(np.concatenate([[0, n - 1], np.minimum(lo, n - 1), np.minimum(hi, n - 1)]))
+    return idx
+
+
+def thin(x: np.ndarray, y: np.ndarray, max_points: int = MAX_DRAWN_POINTS
+         ) -> tuple[np.ndarray, np.ndarray]:
+    """(x, y) reduced to at most ``max_points`` points for drawing (:func:`thin_indices`)."""
+    i = thin_indices(y, max_points)
+    return np.asarray(x)[i], np.asarray(y)[i]
