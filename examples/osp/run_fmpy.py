@@ -6,8 +6,8 @@ Builds AzimuthThruster.fmu into --out, simulates a setpoint step with fmpy.simul
 communication steps of 0.01 s (the inner period) and of 1 s (100 inner ticks per step), and
 compares the azimuth with azimuthsim's native run of the paper's scheme
 (cosim.scheduler.simulate_step, no command delay: the outer loop runs inside the FMU in the
-native order). Writes fmpy_vs_native.png and fmpy_azimuth.csv; exits 1 if a run is off by more
-than 0.1 deg.
+native order). Writes fmpy_vs_native.png (or .svg, .pdf: --format) and fmpy_azimuth.csv;
+exits 1 if a run is off by more than 0.1 deg.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ from pathlib import Path
 
 from azimuthsim.errors import AzimuthsimError
 from azimuthsim.fmu.report import fmpy_example
+from azimuthsim.io import FIGURE_FORMATS
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -32,11 +33,13 @@ def main(argv: list[str] | None = None) -> int:
                         help="setpoint step from 0 deg at t = 0, deg")
     parser.add_argument("--duration-s", type=float, default=40.0,
                         help="simulated time, s (a whole number of seconds)")
+    parser.add_argument("--format", choices=FIGURE_FORMATS, default="png",
+                        help="figure file format (default: png)")
     args = parser.parse_args(argv)
     try:
         result = fmpy_example(args.out, params=args.params,
                               target_rad=math.radians(args.target_deg),
-                              duration_s=args.duration_s)
+                              duration_s=args.duration_s, fmt=args.format)
     except AzimuthsimError as exc:
         print(f"run_fmpy: error: {exc}", file=sys.stderr)
         return 2

@@ -8,8 +8,8 @@ azimuth with azimuthsim's native two-rate run of the same case (cosim.scheduler.
 like-for-like with the outer command delayed one outer period, as libcosim's fixed-step
 exchange does (StepScenario(..., command_delay_periods=1)), and with the paper's scheme (no
 delay). The same two FMUs also run in a small fmpy master in either ordering. Writes
-osp_vs_native.png and osp_azimuth.csv; exits 1 if a like-for-like comparison is off by more
-than 0.1 deg. README.md explains the numbers.
+osp_vs_native.png (or .svg, .pdf: --format) and osp_azimuth.csv; exits 1 if a like-for-like
+comparison is off by more than 0.1 deg. README.md explains the numbers.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from pathlib import Path
 
 from azimuthsim.errors import AzimuthsimError
 from azimuthsim.fmu.report import osp_example
+from azimuthsim.io import FIGURE_FORMATS
 
 HERE = Path(__file__).resolve().parent
 
@@ -33,10 +34,12 @@ def main(argv: list[str] | None = None) -> int:
                              "fs3510-physical, fs3510-realistic or FILE.toml")
     parser.add_argument("--duration-s", type=float, default=40.0,
                         help="simulated time, s (a whole number of seconds)")
+    parser.add_argument("--format", choices=FIGURE_FORMATS, default="png",
+                        help="figure file format (default: png)")
     args = parser.parse_args(argv)
     try:
         result = osp_example(HERE / "OspSystemStructure.xml", args.out, params=args.params,
-                             duration_s=args.duration_s)
+                             duration_s=args.duration_s, fmt=args.format)
     except AzimuthsimError as exc:
         print(f"run_libcosim: error: {exc}", file=sys.stderr)
         return 2

@@ -16,8 +16,10 @@ import typer
 
 from azimuthsim import __version__
 from azimuthsim.cli_common import (
+    FormatOpt,
     HealthyOpt,
     LoadTorqueOpt,
+    NoPlotsOpt,
     OneLineErrors,
     ParamsOpt,
     check_out_file,
@@ -77,8 +79,10 @@ def step(
     healthy_motors: HealthyOpt = None,
     params: ParamsOpt = "fs3510-paper",
     plot: Annotated[
-        Path | None, typer.Option("--plot", help="Also write an overview PNG of the run.")
+        Path | None, typer.Option("--plot", help="Also write an overview figure of the run "
+                                                 "(a .png, or the --format's suffix).")
     ] = None,
+    fmt: FormatOpt = "png",
     command_delay_periods: Annotated[
         int, typer.Option("--command-delay-periods",
                           help="Outer periods before the inner loop uses an outer command "
@@ -100,7 +104,7 @@ def step(
             fail(f"{name} = {v!r} deg is out of range: allowed |x| <= {MAX_ANGLE_DEG:g}")
     check_out_file(out, ".csv")
     if plot is not None:
-        check_out_file(plot, ".png")
+        check_out_file(plot, f".{fmt}", "--plot")
         if plot.resolve() == out.resolve():
             fail("--plot and --out name the same file")
 
@@ -162,6 +166,8 @@ def paper(
     out: Annotated[Path, typer.Option("--out", help="Directory for figures and tables.")] = Path(
         "out"),
     params: ParamsOpt = "fs3510-paper",
+    fmt: FormatOpt = "png",
+    no_plots: NoPlotsOpt = False,
 ) -> None:
     """Run every scenario of the paper's Fig. 5 and Fig. 6 and compare with its numbers."""
     from azimuthsim import __version__, io
@@ -175,7 +181,7 @@ def paper(
         task = prog.add_task("", total=11)
         result = paper_report(p, stage, progress=lambda key: prog.update(task, advance=1,
                                                                           description=key),
-                              shown_as=out)
+                              shown_as=out, fmt=fmt, plots=not no_plots)
         raise_if_interrupted()
     typer.echo(result.summary_text)
 
@@ -230,6 +236,7 @@ def linear(
     step_deg: Annotated[
         float, typer.Option("--step-deg", help="Small step for the linear check, deg.")
     ] = 1.0,
+    fmt: FormatOpt = "png",
 ) -> None:
     """Transfer function of eq. (9), its poles, a Bode plot, linear vs nonlinear step."""
     finite("--step-deg", step_deg)
@@ -246,7 +253,7 @@ def linear(
     p = load_params(params)
     with io.staged_folder(out, {"command": "linear", "params": p.name, "step_deg": step_deg,
                                 "version": __version__}) as stage:
-        report = linear_report(p, stage, step_deg=step_deg)
+        report = linear_report(p, stage, step_deg=step_deg, fmt=fmt)
         raise_if_interrupted()
     report = dataclasses.replace(report, bode_png=out / report.bode_png.name,
                                  comparison_png=out / report.comparison_png.name,
@@ -343,6 +350,8 @@ def dp(
                                    help="Metrics from this time on, s (default: the "
                                         "scenario's; it must lie inside the run).")
     ] = None,
+    fmt: FormatOpt = "png",
+    no_plots: NoPlotsOpt = False,
 ) -> None:
     """Run a DP scenario: vessel, environment, DP controller, allocation, thrusters."""
     _check_dp_args(duration_s, out, slewing_params)
@@ -372,7 +381,7 @@ def dp(
         task = prog.add_task("", total=total)
         files, m = stream_run(sc, stage, thrusters=thrusters, allocator=allocator,
                               duration_s=total, seed=rng_seed, engine=engine,
-                              slewing_params=slewing_params,
+                              slewing_params=slewing_params, fmt=fmt, plots=not no_plots,
                               progress=lambda t: prog.update(task, completed=t,
                                                              description=f"{t:.0f} s"))
         raise_if_interrupted()
@@ -390,6 +399,8 @@ def dp_compare(
     duration_s: DpDurationOpt = None,
     seed: SeedOpt = None,
     slewing_params: SlewingParamsOpt = None,
+    fmt: FormatOpt = "png",
+    no_plots: NoPlotsOpt = False,
 ) -> None:
     """Compare ideal/pinv, hydraulic/pinv, hydraulic/qp and hydraulic/qp-slew on a scenario."""
     _check_dp_args(duration_s, out, slewing_params)
@@ -422,7 +433,7 @@ def dp_compare(
             runs = compare_runs(sc, duration_s=duration, seed=rng_seed, progress=tick,
                                 slewing_params=slewing_params)
         raise_if_interrupted()
-        _files, md = comparison_outputs(runs, stage, meta)
+        _files, md = comparison_outputs(runs, stage, meta, fmt=fmt, plots=not no_plots)
         raise_if_interrupted()
     typer.echo(md)
 

@@ -33,6 +33,7 @@ class ComparisonRow:
     source: str
     tolerance: str
     passed: bool | None  # None: not one of the fidelity targets
+    target_on: str = ""  # what ``tolerance`` is applied to (the reports' "target applies to")
 
 
 def run_paper_scenarios(
@@ -76,13 +77,23 @@ def _check(r: paper.Reported, model: float) -> tuple[str, bool | None]:
     return tol, (ok if r.fidelity_check else None)
 
 
+def _target_on(r: paper.Reported) -> str:
+    """What :func:`_check`'s target is applied to, in words (the reports' column)."""
+    if r.quantity == "final_azimuth_rad":
+        return "model - paper (deg)"
+    if r.quantity.startswith("settling"):
+        return ""
+    return "|model - paper| / |paper|"
+
+
 def compare(runs: dict[str, SlewingRun]) -> list[ComparisonRow]:
     rows = []
     for r in paper.REPORTED:
         model = _model_value(r, runs)
         rel = (model - r.value) / abs(r.value) if r.value != 0 else math.nan
         tol, ok = _check(r, model)
-        rows.append(ComparisonRow(r.metric, r.unit, r.value, model, rel, r.source, tol, ok))
+        rows.append(ComparisonRow(r.metric, r.unit, r.value, model, rel, r.source, tol, ok,
+                                  _target_on(r)))
     sync = _model_value(paper.REPORTED[-1], runs)
     asyn = _model_value(paper.REPORTED[-2], runs)
     rel = abs(asyn - sync) / sync if sync > 0 and math.isfinite(sync) else math.inf
@@ -90,6 +101,7 @@ def compare(runs: dict[str, SlewingRun]) -> list[ComparisonRow]:
         "settling async vs sync 180deg", "-", (12.0 - 10.0) / 10.0, rel,
         (rel - 0.2) / 0.2, "Fig. 6", f"<= {paper.SYNC_ASYNC_TOLERANCE:.0%}",
         bool(rel <= paper.SYNC_ASYNC_TOLERANCE),
+        "the model's |t_async - t_sync| / t_sync (not the deviation from the paper)",
     ))
     return rows
 

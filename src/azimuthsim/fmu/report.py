@@ -39,7 +39,7 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
 ISSUE_BOUND_DEG = 0.1
-"""Issue #5's bound on |FMU run - native run of the same case|, degrees."""
+"""The bound on |FMU run - native run of the same case| (issue #5), degrees."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -131,15 +131,18 @@ def gain_switch_times_s(run: SlewingRun, p: SlewingParams) -> np.ndarray:
 
 
 def osp_example(structure: Path, out_dir: Path, *, params: SlewingParams | str | Path =
-                "fs3510-paper", duration_s: float = 40.0) -> ExampleResult:
+                "fs3510-paper", duration_s: float = 40.0, fmt: str = "png") -> ExampleResult:
     """Build both FMUs into ``out_dir``, run ``structure`` there in libcosim, compare.
 
     The libcosim run is compared with the native run with a one-period command delay (its
     like-for-like case) and with the paper's scheme. The same two FMUs also run in the fmpy
     master (hosts.run_pair_fmpy) in libcosim's order (Jacobi, against the delay-1 run) and in the
     native order (Gauss-Seidel, against the delay-0 run), so what the FMUs compute and what the
-    engine's ordering does are told apart.
+    engine's ordering does are told apart. The figure is written as ``fmt`` (png, svg, pdf).
     """
+    from azimuthsim.plots.common import check_format
+
+    check_format(fmt)
     p = _params(params)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -164,16 +167,21 @@ def osp_example(structure: Path, out_dir: Path, *, params: SlewingParams | str |
                    compare(jacobi, engine, like_for_like=True),
                    compare(gauss_seidel, scheme, like_for_like=True))
     title = "OSP (libcosim): thruster FMU every 0.01 s + controller FMU every 1 s"
-    figure = _osp_figure(osp, engine, scheme, p, title)
+    figure = _osp_figure(osp, engine, scheme, p, title, fmt)
     return _finish(out_dir, "osp", (engine, scheme), (osp, jacobi, gauss_seidel), comparisons,
-                   title, figure)
+                   title, figure, fmt)
 
 
 def fmpy_example(out_dir: Path, *, params: SlewingParams | str | Path = "fs3510-paper",
-                 target_rad: float = math.pi, duration_s: float = 40.0) -> ExampleResult:
+                 target_rad: float = math.pi, duration_s: float = 40.0,
+                 fmt: str = "png") -> ExampleResult:
     """Build the thruster FMU into ``out_dir`` and run it alone in fmpy (outer loop inside),
     with communication steps of the inner period and of the outer period; compare with the
-    native run of the paper's scheme (the outer loop inside the FMU has its order)."""
+    native run of the paper's scheme (the outer loop inside the FMU has its order). The figure
+    is written as ``fmt`` (png, svg, pdf)."""
+    from azimuthsim.plots.common import check_format
+
+    check_format(fmt)
     p = _params(params)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -188,11 +196,12 @@ def fmpy_example(out_dir: Path, *, params: SlewingParams | str | Path = "fs3510-
     comparisons = tuple(compare(r, native, like_for_like=True) for r in runs)
     title = "fmpy: thruster FMU alone, outer loop inside"
     return _finish(out_dir, "fmpy", (native,), runs, comparisons, title,
-                   _fmpy_figure(native, runs, title))
+                   _fmpy_figure(native, runs, title, fmt), fmt)
 
 
 def _finish(out_dir: Path, stem: str, natives: tuple[NativeCase, ...], runs: tuple[FmuRun, ...],
-            comparisons: tuple[Comparison, ...], title: str, figure: bytes) -> ExampleResult:
+            comparisons: tuple[Comparison, ...], title: str, figure: bytes,
+            fmt: str = "png") -> ExampleResult:
     s = natives[0].scenario
     csv_path = out_dir / f"{stem}_azimuth.csv"
     columns: dict[str, np.ndarray] = {"time_s": natives[0].run.time_s}
@@ -206,9 +215,9 @@ def _finish(out_dir: Path, stem: str, natives: tuple[NativeCase, ...], runs: tup
         f"{math.degrees(s.initial_azimuth_rad):g} deg, T_in = {s.inner_period_s:g} s, "
         f"T_out = {s.outer_period_s:g} s; native_delay_N: the native run with the outer "
         "command delayed N outer periods (StepScenario.command_delay_periods)"])
-    png_path = out_dir / f"{stem}_vs_native.png"
-    io.write_bytes(png_path, figure)
-    return ExampleResult(natives, runs, comparisons, (csv_path, png_path),
+    fig_path = out_dir / f"{stem}_vs_native.{fmt}"
+    io.write_bytes(fig_path, figure)
+    return ExampleResult(natives, runs, comparisons, (csv_path, fig_path),
                          comparison_text(list(comparisons)))
 
 
@@ -219,7 +228,8 @@ def _slug(host: str) -> str:
 def _bound_lines(ax: Axes) -> None:
     ax.axhline(ISSUE_BOUND_DEG, color="red", lw=0.6, ls=":")
     ax.axhline(-ISSUE_BOUND_DEG, color="red", lw=0.6, ls=":",
-               label=f"+-{ISSUE_BOUND_DEG:g} deg (issue #5)")
+               label=f"\N{PLUS-MINUS SIGN}{ISSUE_BOUND_DEG:g}\N{DEGREE SIGN}: the bound on "
+                     "|FMU azimuth - native azimuth| (like-for-like runs)")
 
 
 def _max_abs_deg(d_rad: np.ndarray) -> float:
@@ -227,10 +237,10 @@ def _max_abs_deg(d_rad: np.ndarray) -> float:
 
 
 def _osp_figure(osp: FmuRun, engine: NativeCase, scheme: NativeCase, p: SlewingParams,
-                title: str) -> bytes:
+                title: str, fmt: str = "png") -> bytes:
     """Azimuth of the OSP run beside the native delay-1 run (and the delay-0 run dashed); the
     difference to each below, each on its own scale."""
-    from azimuthsim.plots.common import new_figure, png_bytes
+    from azimuthsim.plots.common import figure_bytes, new_figure
 
     fig = new_figure((9.0, 8.0))
     top, mid, bottom = fig.subplots(3, 1, sharex=True, height_ratios=(2.2, 1, 1))
@@ -275,11 +285,12 @@ def _osp_figure(osp: FmuRun, engine: NativeCase, scheme: NativeCase, p: SlewingP
     bottom.set_xlabel("time [s]")
     bottom.legend(fontsize=8, loc="upper left")
     bottom.grid(alpha=0.3)
-    return png_bytes(fig)
+    return figure_bytes(fig, fmt)
 
 
-def _fmpy_figure(native: NativeCase, runs: tuple[FmuRun, ...], title: str) -> bytes:
-    from azimuthsim.plots.common import new_figure, png_bytes
+def _fmpy_figure(native: NativeCase, runs: tuple[FmuRun, ...], title: str,
+                 fmt: str = "png") -> bytes:
+    from azimuthsim.plots.common import figure_bytes, new_figure
 
     fig = new_figure((9.0, 6.5))
     top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=(2, 1))
@@ -305,4 +316,4 @@ def _fmpy_figure(native: NativeCase, runs: tuple[FmuRun, ...], title: str) -> by
     bottom.set_xlabel("time [s]")
     bottom.legend(fontsize=8, loc="upper right")
     bottom.grid(alpha=0.3)
-    return png_bytes(fig)
+    return figure_bytes(fig, fmt)

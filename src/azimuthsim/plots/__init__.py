@@ -2,9 +2,12 @@
 
 from azimuthsim.plots.paper_figures import (
     FIGURE_NAMES,
+    figure_names,
     required_run_keys,
+    run_figure,
     write_paper_figures,
     write_run_figure,
 )
 
-__all__ = ["FIGURE_NAMES", "required_run_keys", "write_paper_figures", "write_run_figure"]
+__all__ = ["FIGURE_NAMES", "figure_names", "required_run_keys", "run_figure",
+           "write_paper_figures", "write_run_figure"]

@@ -85,3 +85,10 @@ def thin(x: np.ndarray, y: np.ndarray, max_points: int = MAX_DRAWN_POINTS
     """(x, y) reduced to at most ``max_points`` points for drawing (:func:`thin_indices`)."""
     i = thin_indices(y, max_points)
     return np.asarray(x)[i], np.asarray(y)[i]
+
+
+def plot_thinned(ax: Any, x: np.ndarray, y: np.ndarray, *args: Any, **kwargs: Any) -> Any:
+    """``ax.plot`` of (x, y) thinned to at most :data:`MAX_DRAWN_POINTS` points (:func:`thin`);
+    returns the lines."""
+    xx, yy = thin(x, y)
+    return ax.plot(xx, yy, *args, **kwargs)

@@ -27,7 +27,7 @@ from azimuthsim.plots.common import (
     figure_bytes,
     figure_name,
     new_figure,
-    thin,
+    plot_thinned,
     thin_indices,
 )
 
@@ -46,12 +46,6 @@ thruster positions against)."""
 
 def _label(run: DPRun) -> str:
     return f"{run.thrusters_mode}/{run.allocator}"
-
-
-def _plot(ax: Any, t: np.ndarray, y: np.ndarray, *args: Any, **kwargs: Any) -> Any:
-    """ax.plot of a thinned copy of (t, y): at most plots.common.MAX_DRAWN_POINTS points."""
-    tt, yy = thin(t, y)
-    return ax.plot(tt, yy, *args, **kwargs)
 
 
 # --------------------------------------------------------------------------- events
@@ -216,15 +210,15 @@ def errors_figure(run: DPRun) -> Figure:
     end = float(t[-1])
     fig = new_figure((8.0, 5.4))
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
-    _plot(ax1, t, c["position_error_m"], color="tab:blue", label="position error")
+    plot_thinned(ax1, t, c["position_error_m"], color="tab:blue", label="position error")
     ax1.axhline(FOOTPRINT_RADIUS_M, color="tab:red", ls="--", lw=0.8,
                 label=f"{FOOTPRINT_RADIUS_M:g} m footprint")
     _mark_events(ax1, run.scenario, end, legend=True)
     ax1.set_ylabel("Position error (m)")
     ax1.legend(fontsize=7, loc="upper left")
     ax1.grid(True, alpha=0.3)
-    _plot(ax2, t, units.rad_to_deg(c["heading_error_rad"]), color="tab:purple",
-          label="heading error")
+    plot_thinned(ax2, t, units.rad_to_deg(c["heading_error_rad"]), color="tab:purple",
+                 label="heading error")
     for s in (1, -1):
         ax2.axhline(s * math.degrees(FOOTPRINT_HEADING_RAD), color="tab:red", ls="--", lw=0.8,
                     label=(f"\N{PLUS-MINUS SIGN}{math.degrees(FOOTPRINT_HEADING_RAD):g}"
@@ -295,10 +289,10 @@ def azimuths_figure(run: DPRun) -> Figure:
     fig = new_figure((8.0, 2.2 * max(1, len(azimuths)) + 0.6))
     axes = np.atleast_1d(fig.subplots(max(1, len(azimuths)), 1, sharex=True))
     for ax, spec in zip(axes, azimuths, strict=False):
-        _plot(ax, t, units.rad_to_deg(c[f"{spec.name}_azimuth_cmd_rad"]), color="0.5", ls="--",
-              lw=1.0, label="commanded")
-        _plot(ax, t, units.rad_to_deg(c[f"{spec.name}_azimuth_rad"]), color="tab:blue",
-              lw=1.2, label="actual")
+        plot_thinned(ax, t, units.rad_to_deg(c[f"{spec.name}_azimuth_cmd_rad"]), color="0.5",
+                     ls="--", lw=1.0, label="commanded")
+        plot_thinned(ax, t, units.rad_to_deg(c[f"{spec.name}_azimuth_rad"]),
+                     color="tab:blue", lw=1.2, label="actual")
         lo, hi = ax.get_ylim()
         ax.set_ylim(min(lo, -185.0), max(hi, 185.0))  # at least one full turn, for the sectors
         ax.set_yticks(np.arange(math.ceil(ax.get_ylim()[0] / 90.0) * 90.0,
@@ -325,9 +319,10 @@ def thrusts_figure(run: DPRun) -> Figure:
     fig = new_figure((8.0, 1.8 * len(run.thruster_names) + 0.6))
     axes = np.atleast_1d(fig.subplots(len(run.thruster_names), 1, sharex=True))
     for ax, name in zip(axes, run.thruster_names, strict=True):
-        _plot(ax, t, c[f"{name}_thrust_cmd_N"] / 1e3, color="0.5", ls="--", lw=1.0,
-              label="commanded")
-        _plot(ax, t, c[f"{name}_thrust_N"] / 1e3, color="tab:orange", lw=1.2, label="actual")
+        plot_thinned(ax, t, c[f"{name}_thrust_cmd_N"] / 1e3, color="0.5", ls="--", lw=1.0,
+                     label="commanded")
+        plot_thinned(ax, t, c[f"{name}_thrust_N"] / 1e3, color="tab:orange", lw=1.2,
+                     label="actual")
         _mark_events(ax, run.scenario, float(t[-1]), legend=False)
         ax.set_ylabel(f"{name} (kN)")
         ax.set_xlim(0.0, float(t[-1]))
@@ -370,8 +365,8 @@ def comparison_figure(runs: Sequence[DPRun], rows: Sequence[dict[str, float]]) -
     ax1 = mosaic["err"]
     colours = [f"C{i}" for i in range(len(runs))]
     for run, colour in zip(runs, colours, strict=True):
-        _plot(ax1, run.columns["time_s"], run.columns["position_error_m"], lw=1.1,
-              color=colour, label=_label(run))
+        plot_thinned(ax1, run.columns["time_s"], run.columns["position_error_m"], lw=1.1,
+                     color=colour, label=_label(run))
     ax1.axhline(FOOTPRINT_RADIUS_M, color="tab:red", ls="--", lw=0.8,
                 label=f"{FOOTPRINT_RADIUS_M:g} m footprint")
     _mark_events(ax1, runs[0].scenario, float(runs[0].columns["time_s"][-1]), legend=True)

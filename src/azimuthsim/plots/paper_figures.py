@@ -3,9 +3,11 @@
 Rendering is headless and leaves no global state behind: every figure is a
 :class:`matplotlib.figure.Figure` with its own Agg canvas (no pyplot, no figure manager, no
 backend switch, so importing this module never changes the backend of a notebook or GUI
-session that also uses matplotlib). Each PNG is written atomically: it is saved to a hidden
-temporary file in the target directory and moved over the target with :func:`os.replace`, so
-a reader never sees a half-written file and a failure leaves no stray temporary files.
+session that also uses matplotlib). Each figure (PNG, SVG or PDF: ``fmt``) is written
+atomically: it is saved to a hidden temporary file in the target directory and moved over the
+target with :func:`os.replace`, so a reader never sees a half-written file and a failure
+leaves no stray temporary files. Lines are drawn from thinned copies of the series
+(plots.common.thin); peaks and limits are read from every sample.
 
 :func:`write_paper_figures` checks that every run it needs is present, then renders all eleven
 figures in memory, and only then writes them: a missing run or a failing plot writes nothing.
@@ -30,7 +32,14 @@ from azimuthsim.analysis.metrics import settling_time_s, signed_peak
 from azimuthsim.cosim.scheduler import SlewingRun
 from azimuthsim.errors import InputError
 from azimuthsim.io import write_bytes
-from azimuthsim.plots.common import new_figure, png_bytes
+from azimuthsim.plots.common import (
+    DEFAULT_FORMAT,
+    check_format,
+    figure_bytes,
+    figure_name,
+    new_figure,
+    plot_thinned,
+)
 from azimuthsim.scenarios import paper
 from azimuthsim.slewing.azimuth_optimizer import shortest_rotation
 
@@ -48,7 +57,15 @@ FIG6_TARGET_DEG = 180.0
 PAPER_PRESSURE_LIMIT_MPA = 21.0
 PAPER_TORQUE_LIMIT_NM = 250.0
 
-FIGURE_NAMES = (*(f"fig5{c}.png" for c in "abcdefghij"), "fig6.png")
+FIGURE_STEMS = (*(f"fig5{c}" for c in "abcdefghij"), "fig6")
+
+
+def figure_names(fmt: str = DEFAULT_FORMAT) -> tuple[str, ...]:
+    """The file names of the eleven figures in format ``fmt`` (fig5a.png ... fig6.png)."""
+    return tuple(figure_name(stem, fmt) for stem in FIGURE_STEMS)
+
+
+FIGURE_NAMES = figure_names()
 
 # One colour per target, the same in every figure.
 _TARGET_COLOURS = {90.0: "tab:blue", 175.0: "tab:orange", 180.0: "tab:green",
@@ -124,8 +141,8 @@ def _new_figure(figsize: tuple[float, float] = FIGSIZE_IN) -> Figure:
     return new_figure(figsize, DPI)
 
 
-def _png_bytes(fig: Figure) -> bytes:
-    return png_bytes(fig, DPI)
+def _bytes(fig: Figure, fmt: str) -> bytes:
+    return figure_bytes(fig, fmt, DPI)
 
 
 def _style_axes(ax: Any, ylabel: str, *, xmax: float) -> None:
@@ -164,7 +181,7 @@ def _azimuth_figure(runs: Mapping[str, SlewingRun], optimize: bool) -> Figure:
         colour = _colour(target)
         final_model = float(_deg(run.azimuth_rad[-1:])[0])
         expected = _expected_final_deg(run, target, optimize)
-        ax.plot(run.time_s, _deg(run.azimuth_rad), color=colour, linewidth=1.6,
+        plot_thinned(ax, run.time_s, _deg(run.azimuth_rad), color=colour, linewidth=1.6,
                 label=f"target {_fmt_deg(target)}: final {_fmt_num(final_model, 1)}\N{DEGREE SIGN}")
         ax.axhline(expected, color=colour, linestyle="--", linewidth=0.9, alpha=0.8)
         xmax = max(xmax, float(run.time_s[-1]))
@@ -244,7 +261,7 @@ def _response_figure(runs: Mapping[str, SlewingRun], panel: _Panel) -> Figure:
             hi, lo = float(np.max(y)), float(np.min(y))
             label += (f" (max {_fmt_num(hi, panel.digits)}, min {_fmt_num(lo, panel.digits)} "
                       f"{panel.unit})")
-        ax.plot(run.time_s, y, color=colour, linewidth=1.4, label=label, zorder=2)
+        plot_thinned(ax, run.time_s, y, color=colour, linewidth=1.4, label=label, zorder=2)
         xmax = max(xmax, float(run.time_s[-1]))
     if panel.limit is not None:
         for sign in (1.0, -1.0):
@@ -287,9 +304,11 @@ def _fig6(runs: Mapping[str, SlewingRun]) -> Figure:
         ts = settling_time_s(run, band_fraction=SETTLING_BAND_FRACTION)
         settle = f"settles at {ts:.1f} s" if math.isfinite(ts) else "does not settle"
         az = _deg(run.azimuth_rad)
-        ax.plot(run.time_s, az, color=colour, linestyle=style, linewidth=1.5,
-                label=f"{name} (outer {outer:g} s, inner {paper.SYNC_PERIOD_S:g} s): {settle}")
-        inset.plot(run.time_s, az, color=colour, linestyle=style, linewidth=1.2)
+        plot_thinned(ax, run.time_s, az, color=colour, linestyle=style, linewidth=1.5,
+                     label=f"{name} (outer {outer:g} s, inner {paper.SYNC_PERIOD_S:g} s): "
+                           f"{settle}")
+        inset.plot(run.time_s, az, color=colour, linestyle=style, linewidth=1.2)  # the zoom:
+        # every sample
         if math.isfinite(ts):
             settle_times.append(ts)
             for a in (ax, inset):
@@ -313,8 +332,8 @@ def _fig6(runs: Mapping[str, SlewingRun]) -> Figure:
 # Public API
 
 
-def render_paper_figures(runs: Mapping[str, SlewingRun]) -> dict[str, bytes]:
-    """PNG bytes of the eleven figures, keyed by file name (fig5a.png ... fig6.png)."""
+def paper_figures(runs: Mapping[str, SlewingRun]) -> dict[str, Callable[[], Figure]]:
+    """The builders of the eleven figures, keyed by stem (fig5a ... fig6)."""
     _check_runs(runs)
     makers: list[Callable[[], Figure]] = [
         lambda: _azimuth_figure(runs, optimize=False),
@@ -322,17 +341,26 @@ def render_paper_figures(runs: Mapping[str, SlewingRun]) -> dict[str, bytes]:
         *[(lambda panel=panel: _response_figure(runs, panel)) for panel in _PANELS],
         lambda: _fig6(runs),
     ]
-    return {name: _png_bytes(make()) for name, make in zip(FIGURE_NAMES, makers, strict=True)}
+    return dict(zip(FIGURE_STEMS, makers, strict=True))
 
 
-def write_paper_figures(runs: Mapping[str, SlewingRun], out_dir: Path) -> list[Path]:
-    """Write fig5a.png ... fig5j.png and fig6.png into ``out_dir``; return their paths.
+def render_paper_figures(runs: Mapping[str, SlewingRun],
+                         fmt: str = DEFAULT_FORMAT) -> dict[str, bytes]:
+    """The eleven figures as ``fmt`` bytes, keyed by file name (fig5a.png ... fig6.png)."""
+    check_format(fmt)
+    return {figure_name(stem, fmt): _bytes(make(), fmt)
+            for stem, make in paper_figures(runs).items()}
+
+
+def write_paper_figures(runs: Mapping[str, SlewingRun], out_dir: Path,
+                        fmt: str = DEFAULT_FORMAT) -> list[Path]:
+    """Write fig5a ... fig5j and fig6 (suffix: ``fmt``) into ``out_dir``; return their paths.
 
     ``runs`` is what :func:`azimuthsim.analysis.comparison.run_paper_scenarios` returns
     (extra keys are ignored). Raises :class:`~azimuthsim.errors.InputError` (a ``ValueError``)
     naming the missing runs before anything is written.
     """
-    pngs = render_paper_figures(runs)
+    pngs = render_paper_figures(runs, fmt)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths: list[Path] = []
@@ -343,76 +371,69 @@ def write_paper_figures(runs: Mapping[str, SlewingRun], out_dir: Path) -> list[P
     return paths
 
 
-def _twin_legend(ax: Any, twin: Any) -> None:
-    h1, l1 = ax.get_legend_handles_labels()
-    h2, l2 = twin.get_legend_handles_labels()
-    ax.legend(h1 + h2, l1 + l2, loc="best", fontsize=8, framealpha=0.9)
+def _ratio(num: np.ndarray, den: np.ndarray) -> float | None:
+    """num / den of two proportional series (read where |den| is largest); None if den is 0."""
+    i = int(np.argmax(np.abs(den)))
+    return float(num[i] / den[i]) if den[i] != 0.0 else None
 
 
-def _overview_panel(ax: Any, t: np.ndarray, left: Sequence[tuple[np.ndarray, str, str]],
-                    ylabel: str, right: tuple[np.ndarray, str, str] | None = None,
-                    right_label: str = "") -> None:
-    for y, label, colour in left:
-        ax.plot(t, y, color=colour, linewidth=1.3, label=label)
+def _overview_panel(ax: Any, t: np.ndarray, curves: Sequence[tuple[np.ndarray, str, str, str]],
+                    ylabel: str, title: str,
+                    secondary: tuple[float | None, str] | None = None) -> None:
+    """One quantity per axis; ``secondary`` = (factor, label): a right-hand scale for a
+    quantity proportional to this one (the same curve read in other units, not drawn again)."""
+    for y, label, colour, style in curves:
+        plot_thinned(ax, t, y, color=colour, linestyle=style, linewidth=1.3, label=label)
     _style_axes(ax, ylabel, xmax=float(t[-1]))
-    if right is None:
+    ax.set_title(title, fontsize=10)
+    if len(curves) > 1:
         ax.legend(loc="best", fontsize=8, framealpha=0.9)
-        return
-    twin = ax.twinx()
-    y, label, colour = right
-    twin.plot(t, y, color=colour, linestyle="--", linewidth=1.1, label=label)
-    twin.set_ylabel(right_label, color=colour)
-    twin.tick_params(axis="y", colors=colour)
-    ax.yaxis.label.set_color(left[0][2])
-    ax.tick_params(axis="y", colors=left[0][2])
-    # Same origin on both scales: symmetric limits if either curve goes negative.
-    left_all = np.concatenate([v for v, _, _ in left])
-    negative = bool(np.min(left_all) < 0.0 or np.min(y) < 0.0)
-    for a, values in ((ax, left_all), (twin, y)):
-        top = 1.1 * max(float(np.max(np.abs(values))), 1e-9)
-        a.set_ylim(-top if negative else -0.05 * top, top)
-    _twin_legend(ax, twin)
+    if secondary is not None and secondary[0] is not None:
+        k = secondary[0]
+        sec = ax.secondary_yaxis("right", functions=(lambda y: y * k, lambda y: y / k))
+        sec.set_ylabel(secondary[1])
 
 
-def write_run_figure(run: SlewingRun, path: Path, title: str) -> Path:
-    """A four-panel overview of one run, written atomically to ``path`` (PNG); returns it.
-
-    Panels: azimuth with setpoint and steering target; slew rate and motor speed; pressure and
-    motor torque; pump flow and swash fraction.
-    """
+def run_figure(run: SlewingRun, title: str) -> Figure:
+    """A four-panel overview of one run, one quantity per axis: azimuth with setpoint and
+    steering target; slew rate; pressure; pump flow. The motor speed (gear ratio times the
+    slew rate), the motor torque (p D_M, eq. 6's drive term) and the swash fraction (flow over
+    the full-stroke flow) are proportional to these and are read on the right-hand scales."""
     _check_run(run, "to plot")
-    path = Path(path)
     fig = _new_figure(OVERVIEW_FIGSIZE_IN)
     axes = fig.subplots(2, 2, sharex=True)
     t = np.asarray(run.time_s, dtype=float)
+    slew, speed = _rpm(run.slew_rate_rad_per_s), _rpm(run.motor_speed_rad_per_s)
+    p_mpa = units.pa_to_mpa(run.pressure_Pa)
+    torque = np.asarray(run.motor_torque_Nm, dtype=float)
+    flow = units.m3_per_s_to_l_per_s(run.pump_flow_m3_per_s)
+    swash = 100.0 * np.asarray(run.swash_fraction, dtype=float)
     _overview_panel(axes[0, 0], t, [
-        (_deg(run.azimuth_rad), "azimuth", "tab:blue"),
-        (_deg(run.setpoint_rad), "setpoint", "black"),
-        (_deg(run.steering_target_rad), "steering target", "tab:orange"),
-    ], "Azimuth (\N{DEGREE SIGN})")
-    axes[0, 0].lines[1].set_linestyle("--")
-    axes[0, 0].lines[2].set_linestyle(":")
-    axes[0, 0].legend(loc="best", fontsize=8, framealpha=0.9)
-    axes[0, 0].set_title("Azimuth", fontsize=10)
-    _overview_panel(axes[0, 1], t, [(_rpm(run.slew_rate_rad_per_s), "slew rate", "tab:blue")],
-                    "Slew rate (rpm)",
-                    (_rpm(run.motor_speed_rad_per_s), "motor speed", "tab:red"),
-                    "Motor speed (rpm)")
-    axes[0, 1].set_title("Slew rate and motor speed", fontsize=10)
-    _overview_panel(axes[1, 0], t, [(units.pa_to_mpa(run.pressure_Pa), "pressure", "tab:blue")],
-                    "Pressure (MPa)",
-                    (np.asarray(run.motor_torque_Nm, dtype=float), "motor torque", "tab:red"),
-                    "Motor torque (N\N{MIDDLE DOT}m)")
-    axes[1, 0].set_title("Pressure and motor torque", fontsize=10)
-    _overview_panel(axes[1, 1], t,
-                    [(units.m3_per_s_to_l_per_s(run.pump_flow_m3_per_s), "pump flow", "tab:blue")],
-                    "Pump flow (L/s)",
-                    (100.0 * np.asarray(run.swash_fraction, dtype=float), "swash", "tab:red"),
-                    "Swash (% of full stroke)")
-    axes[1, 1].set_title("Pump flow and swash fraction", fontsize=10)
+        (_deg(run.azimuth_rad), "azimuth", "tab:blue", "-"),
+        (_deg(run.setpoint_rad), "setpoint", "black", "--"),
+        (_deg(run.steering_target_rad), "steering target", "tab:orange", ":"),
+    ], "Azimuth (\N{DEGREE SIGN})", "Azimuth")
+    _overview_panel(axes[0, 1], t, [(slew, "slew rate", "tab:blue", "-")], "Slew rate (rpm)",
+                    "Slew rate (right: motor speed)",
+                    (_ratio(speed, slew), "Motor speed (rpm)"))
+    _overview_panel(axes[1, 0], t, [(p_mpa, "pressure", "tab:blue", "-")], "Pressure (MPa)",
+                    "Pressure (right: motor torque)",
+                    (_ratio(torque, p_mpa), "Motor torque (N\N{MIDDLE DOT}m)"))
+    _overview_panel(axes[1, 1], t, [(flow, "pump flow", "tab:blue", "-")], "Pump flow (L/s)",
+                    "Pump flow (right: swash)",
+                    (_ratio(swash, flow), "Swash (% of full stroke)"))
     for ax in axes[0, :]:
         ax.set_xlabel("")
     fig.suptitle(title)
+    return fig
+
+
+def write_run_figure(run: SlewingRun, path: Path, title: str) -> Path:
+    """The overview of one run (:func:`run_figure`) written atomically to ``path``, in the
+    format its suffix names (.png, .svg or .pdf); returns the path."""
+    path = Path(path)
+    fmt = check_format(path.suffix[1:].lower())
+    fig = run_figure(run, title)
     path.parent.mkdir(parents=True, exist_ok=True)
-    write_bytes(path, _png_bytes(fig))
+    write_bytes(path, _bytes(fig, fmt))
     return path

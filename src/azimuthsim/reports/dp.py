@@ -4,7 +4,8 @@ timeseries.parquet holds one row per vessel tick (10 Hz by default) with edge un
 column names (angles in deg, pressures in MPa, thrust in kN, forces in kN, moments in kN*m),
 written while the run goes on, one row group per dp.simulator.CHUNK_ROWS rows
 (:class:`ParquetSink`); metrics.json the metrics of azimuthsim.dp.metrics, accumulated on the
-fly; PNG plots drawn from a decimated copy of the series (at most :data:`PLOT_ROWS` rows).
+fly; the figures (PNG, SVG or PDF: ``fmt``; none with ``plots=False``) drawn from a decimated
+copy of the series (at most :data:`PLOT_ROWS` rows, thinned again for drawing by plots.common).
 Every output records what made it (:func:`run_metadata`: seed, parameter sets, version): in
 the parquet file's key-value metadata, in metrics.json, in the comment lines of a CSV. The
 commands write into a staged folder (io.staged_folder): all or nothing.
@@ -186,13 +187,14 @@ def _finite_json(d: dict[str, float]) -> dict[str, float | str]:
     return {k: (v if math.isfinite(v) else str(v)) for k, v in d.items()}
 
 
-def _write_metrics_and_figures(run: DPRun, metrics: dict[str, float], out_dir: Path,
-                               meta: Mapping[str, Any]) -> list[Path]:
-    from azimuthsim.plots.dp_figures import render_dp_figures
-
-    images = render_dp_figures(run)
+def _write_metrics_and_figures(run: DPRun | None, metrics: dict[str, float], out_dir: Path,
+                               meta: Mapping[str, Any], fmt: str = "png") -> list[Path]:
+    """metrics.json, and the figures of ``run`` as ``fmt`` unless ``run`` is None."""
     files = [io.write_json(out_dir / "metrics.json", {**meta, "metrics": _finite_json(metrics)})]
-    files += [io.write_bytes(out_dir / n, b) for n, b in images.items()]
+    if run is not None:
+        from azimuthsim.plots.dp_figures import render_dp_figures
+
+        files += [io.write_bytes(out_dir / n, b) for n, b in render_dp_figures(run, fmt).items()]
     return files
 
 
@@ -201,31 +203,38 @@ def stream_run(sc: DPScenario, out_dir: Path, *, thrusters: str = "hydraulic",
                seed: int | None = None, engine: str = "compiled",
                slewing_params: str | None = None,
                progress: Callable[[float], None] | None = None,
+               fmt: str = "png", plots: bool = True,
                ) -> tuple[list[Path], dict[str, float]]:
     """Run a scenario writing its outputs into ``out_dir`` as it goes (timeseries.parquet by
-    row groups, then metrics.json and the figures): the memory stays flat however long the run.
+    row groups, then metrics.json and the figures as ``fmt``, none if not ``plots``): the
+    memory stays flat however long the run.
     The options and the metrics start are checked before the simulation starts. Returns the
     files written and the metrics."""
     duration, rng_seed = run_options(sc, thrusters, allocator, engine, duration_s, seed)
     meta = run_metadata(sc, seed=rng_seed, duration_s=duration,
                         configurations=[(thrusters, allocator)],
                         slewing_params=slewing_params, engine=engine)
+    if plots:
+        from azimuthsim.plots.common import check_format
+
+        check_format(fmt)  # before the run
     acc = MetricsAccumulator(sc, end_s=duration)
     plot = DecimatedSink()
     path = Path(out_dir) / "timeseries.parquet"
     with ParquetSink(path, meta) as table:
-        sinks: list[RowSink] = [table, acc, plot]
+        sinks: list[RowSink] = [table, acc, *([plot] if plots else [])]
         run = simulate_dp(sc, thrusters=thrusters, allocator=allocator, duration_s=duration,
                           seed=rng_seed, engine=engine, slewing_params=slewing_params,
                           progress=progress, sinks=sinks)
     metrics = acc.result()
-    files = [path, *_write_metrics_and_figures(replace(run, columns=plot.columns()), metrics,
-                                               Path(out_dir), meta)]
+    drawn = replace(run, columns=plot.columns()) if plots else None
+    files = [path, *_write_metrics_and_figures(drawn, metrics, Path(out_dir), meta, fmt)]
     return files, metrics
 
 
 def run_outputs(run: DPRun, out_dir: Path, seed: int,
-                slewing_params: str | None = None) -> list[Path]:
+                slewing_params: str | None = None, fmt: str = "png",
+                plots: bool = True) -> list[Path]:
     """The outputs of an in-memory run (the same files as :func:`stream_run`)."""
     t = run.columns["time_s"]
     meta = run_metadata(run.scenario, seed=seed, duration_s=float(t[-1]),
@@ -238,8 +247,8 @@ def run_outputs(run: DPRun, out_dir: Path, seed: int,
     plot.begin(list(run.columns), t.size)
     plot.write_rows(np.column_stack(list(run.columns.values())))
     files = [io.write_bytes(out_dir / "timeseries.parquet", data)]
-    return files + _write_metrics_and_figures(replace(run, columns=plot.columns()), metrics,
-                                              out_dir, meta)
+    drawn = replace(run, columns=plot.columns()) if plots else None
+    return files + _write_metrics_and_figures(drawn, metrics, out_dir, meta, fmt)
 
 
 def compare_runs(sc: DPScenario, *, duration_s: float | None, seed: int | None,
@@ -264,15 +273,19 @@ COMPARE_METRICS = ("rms_position_error_m", "max_position_error_m", "max_heading_
 
 
 def comparison_outputs(runs: Sequence[DPRun], out_dir: Path,
-                       meta: Mapping[str, Any] | None = None) -> tuple[list[Path], str]:
+                       meta: Mapping[str, Any] | None = None, fmt: str = "png",
+                       plots: bool = True) -> tuple[list[Path], str]:
     """comparison.csv (``meta`` in its ``# `` comment lines first), comparison.md (``meta`` in
-    a line), comparison.png."""
-    from azimuthsim.plots.dp_figures import render_comparison
-
+    a line), comparison.png (or .svg, .pdf: ``fmt``; none if not ``plots``)."""
     rows = [dp_metrics(r) for r in runs]
     made = [f"{k}: {v}" for k, v in _meta_text(meta or {"azimuthsim": __version__}).items()]
     labels = [f"{r.thrusters_mode}/{r.allocator}" for r in runs]
-    png = render_comparison(runs, rows)
+    figure: dict[str, bytes] = {}
+    if plots:
+        from azimuthsim.plots.common import figure_name
+        from azimuthsim.plots.dp_figures import COMPARISON_STEM, render_comparison
+
+        figure[figure_name(COMPARISON_STEM, fmt)] = render_comparison(runs, rows, fmt)
     cols: dict[str, Any] = {"configuration": labels}
     for k in COMPARE_METRICS:
         cols[k] = [row[k] for row in rows]
@@ -286,8 +299,8 @@ def comparison_outputs(runs: Sequence[DPRun], out_dir: Path,
           + "\n" + summary + "\n")
     out_dir.mkdir(parents=True, exist_ok=True)
     files = [io.write_csv(out_dir / "comparison.csv", cols, comments=made),
-             io.write_text(out_dir / "comparison.md", md),
-             io.write_bytes(out_dir / "comparison.png", png)]
+             io.write_text(out_dir / "comparison.md", md)]
+    files += [io.write_bytes(out_dir / name, data) for name, data in figure.items()]
     return files, md
 
 

@@ -33,7 +33,7 @@ from azimuthsim.cosim.scheduler import SlewingRun, StepScenario, simulate_step
 from azimuthsim.errors import InputError
 from azimuthsim.io import write_bytes, write_csv
 from azimuthsim.params.schema import SlewingParams
-from azimuthsim.plots.common import new_figure, png_bytes
+from azimuthsim.plots.common import DEFAULT_FORMAT, check_format, figure_bytes, new_figure
 from azimuthsim.slewing.azimuth_optimizer import shortest_rotation
 from azimuthsim.slewing.stability import hydraulic_natural_frequency_rad_per_s
 
@@ -79,8 +79,8 @@ class LinearReport:
     max_difference_no_coulomb_deg: float  # |nonlinear - linear|, nonlinear with C_f = 0
     final_linear_azimuth_deg: float
     limits: LimitCheck
-    bode_png: Path
-    comparison_png: Path
+    bode_png: Path  # the Bode figure (its suffix: the format, .png by default)
+    comparison_png: Path  # linear vs nonlinear figure (suffix: the format)
     comparison_csv: Path
 
     @property
@@ -135,7 +135,7 @@ def _limit_check(p: SlewingParams, runs: tuple[SlewingRun, ...]) -> LimitCheck:
     )
 
 
-def _write_bode(p: SlewingParams, path: Path, w_h: float) -> None:
+def _write_bode(p: SlewingParams, path: Path, w_h: float, fmt: str) -> None:
     omega = np.logspace(math.log10(w_h) - 3.0, math.log10(w_h) + 2.0, 800)
     nyquist = math.pi / INNER_PERIOD_S
     fig = new_figure((7.5, 6.5))
@@ -157,11 +157,12 @@ def _write_bode(p: SlewingParams, path: Path, w_h: float) -> None:
     ax_m.set_title(f"{p.name}: motor speed per swash angle; w_h = {w_h:.4g} rad/s (grey),"
                    f" Nyquist of the 100 Hz loop (red)", fontsize=9)
     ax_m.legend(fontsize=8)
-    write_bytes(path, png_bytes(fig))
+    write_bytes(path, figure_bytes(fig, fmt))
 
 
 def _write_comparison_png(
     p: SlewingParams, path: Path, t: Floats, lin_deg: Floats, nl_deg: Floats, nl0_deg: Floats,
+    fmt: str,
 ) -> None:
     fig = new_figure((7.5, 6.5))
     ax, ax_d = fig.subplots(2, 1, sharex=True)
@@ -179,7 +180,7 @@ def _write_comparison_png(
     ax_d.legend(fontsize=8)
     ax_d.grid(True, alpha=0.3)
     ax.set_title(f"{p.name}: azimuth step, linear vs nonlinear", fontsize=9)
-    write_bytes(path, png_bytes(fig))
+    write_bytes(path, figure_bytes(fig, fmt))
 
 
 def _write_comparison_csv(
@@ -191,13 +192,14 @@ def _write_comparison_csv(
 
 def linear_report(
     p: SlewingParams, out_dir: Path, *, step_deg: float = 1.0,
-    duration_s: float = DEFAULT_DURATION_S,
+    duration_s: float = DEFAULT_DURATION_S, fmt: str = DEFAULT_FORMAT,
 ) -> LinearReport:
     """Transfer functions, poles, Bode plot, and a small step: linear loop vs ``simulate_step``.
 
     Writes ``bode.png``, ``linear_vs_nonlinear.png`` and ``linear_vs_nonlinear.csv`` (columns
     time_s, linear_azimuth_deg, nonlinear_azimuth_deg, nonlinear_no_coulomb_azimuth_deg) into
-    ``out_dir`` (created if missing), each atomically. The nonlinear runs use the scheduler's
+    ``out_dir`` (created if missing), each atomically; the figures as ``fmt`` (png, svg or
+    pdf: bode.svg, ...). The nonlinear runs use the scheduler's
     asynchronous rates (outer 1 s, inner 0.01 s, optimize on), with the set's C_f and with C_f = 0.
     The report says whether any pressure, flow or swash limit was reached (then the linear model
     does not apply: choose a smaller step).
@@ -212,6 +214,7 @@ def linear_report(
             f"small steps (|step| <= {math.degrees(p.controller.schedule_threshold_rad):g} deg)"
         )
     scenario = _scenario(step_rad, duration_s)  # validates the duration
+    check_format(fmt)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
 
@@ -228,11 +231,11 @@ def linear_report(
     nl_deg = np.degrees(run.azimuth_rad)
     nl0_deg = np.degrees(run0.azimuth_rad)
 
-    bode_png = out_dir / "bode.png"
-    comparison_png = out_dir / "linear_vs_nonlinear.png"
+    bode_png = out_dir / f"bode.{fmt}"
+    comparison_png = out_dir / f"linear_vs_nonlinear.{fmt}"
     comparison_csv = out_dir / "linear_vs_nonlinear.csv"
-    _write_bode(p, bode_png, mode9.natural_frequency_rad_per_s)
-    _write_comparison_png(p, comparison_png, t, lin_deg, nl_deg, nl0_deg)
+    _write_bode(p, bode_png, mode9.natural_frequency_rad_per_s, fmt)
+    _write_comparison_png(p, comparison_png, t, lin_deg, nl_deg, nl0_deg, fmt)
     _write_comparison_csv(comparison_csv, t, lin_deg, nl_deg, nl0_deg)
 
     return LinearReport(

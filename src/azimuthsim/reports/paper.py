@@ -39,14 +39,22 @@ def _fmt(v: float) -> str:
     return f"{v:.4g}"
 
 
+def _target_cells(r: ComparisonRow) -> tuple[str, str, str]:
+    """(target, what the target is applied to, pass) of a row; empty without a target."""
+    if r.passed is None:
+        return "", "", ""
+    return r.tolerance, r.target_on, "yes" if r.passed else "NO"
+
+
 def comparison_markdown(p: SlewingParams, rows: list[ComparisonRow], passed: bool) -> str:
-    header = ["metric", "unit", "paper", "model", "rel_error", "source", "target", "pass"]
+    header = ["metric", "unit", "paper", "model", "model vs paper", "source", "target",
+              "target applies to", "pass"]
     body = []
     for r in rows:
-        mark = "" if r.passed is None else ("yes" if r.passed else "**NO**")
+        target, on, mark = _target_cells(r)
         body.append([r.metric, r.unit, _fmt(r.paper), _fmt(r.model),
                      f"{r.rel_error:+.1%}" if math.isfinite(r.rel_error) else "n/a", r.source,
-                     r.tolerance if r.passed is not None else "", mark])
+                     target, on, "**NO**" if mark == "NO" else mark])
     verdict = "all fidelity targets met" if passed else "SOME FIDELITY TARGETS MISSED"
     return (
         f"# Paper comparison: {p.name}\n\n"
@@ -54,26 +62,36 @@ def comparison_markdown(p: SlewingParams, rows: list[ComparisonRow], passed: boo
         f"Runs: 0 deg -> target at t = 0, asynchronous T_out = 1 s, T_in = 0.01 s, 60 s; Fig. 6 "
         f"also synchronous (T_out = T_in = 0.01 s).\n\n"
         f"**{verdict}** (rows with a target; see docs/validation.md for the rows without one and "
-        f"for where the paper contradicts itself).\n\n" + io.markdown_table(header, body)
+        f"for where the paper contradicts itself). \"model vs paper\" is (model - paper) / "
+        f"|paper|, for information; each target applies to the quantity its row names, which "
+        f"is not always that deviation (the settling row's target is on the model's own "
+        f"async-vs-sync difference).\n\n" + io.markdown_table(header, body)
     )
 
 
 def paper_report(
     p: SlewingParams, out_dir: Path, progress: Callable[[str], None] | None = None,
-    shown_as: Path | None = None,
+    shown_as: Path | None = None, fmt: str = "png", plots: bool = True,
 ) -> PaperReport:
-    """Run all paper scenarios, compare, and write figures, time series and tables into
-    ``out_dir``; the summary names the folder ``shown_as`` (the CLI writes into a staged
-    folder that becomes ``shown_as``, io.staged_folder)."""
-    from azimuthsim.plots.paper_figures import write_paper_figures
+    """Run all paper scenarios, compare, and write figures (as ``fmt``; none if not
+    ``plots``), time series and tables into ``out_dir``; the summary names the folder
+    ``shown_as`` (the CLI writes into a staged folder that becomes ``shown_as``,
+    io.staged_folder)."""
+    if plots:
+        from azimuthsim.plots.common import check_format
 
+        check_format(fmt)  # before the runs
     runs = run_paper_scenarios(p, progress=progress)
     rows = compare(runs)
     passed = fidelity_passed(rows)
     out_dir.mkdir(parents=True, exist_ok=True)
     ts_dir = out_dir / "timeseries"
     ts_dir.mkdir(exist_ok=True)
-    files = list(write_paper_figures(runs, out_dir))
+    files: list[Path] = []
+    if plots:
+        from azimuthsim.plots.paper_figures import write_paper_figures
+
+        files += write_paper_figures(runs, out_dir, fmt)
     for key, run in runs.items():
         files.append(io.write_csv(ts_dir / f"{key}.csv", run_table(run)))
     files.append(io.write_csv(out_dir / "paper_comparison.csv", {
@@ -81,13 +99,18 @@ def paper_report(
         "paper": [r.paper for r in rows],
         "model": [r.model for r in rows],
         "rel_error": [r.rel_error for r in rows],
+        "source": [r.source for r in rows],
+        "target": [_target_cells(r)[0] for r in rows],
+        "target_applies_to": [_target_cells(r)[1] for r in rows],
+        "pass": [_target_cells(r)[2].lower() for r in rows],
     }))
     md = comparison_markdown(p, rows, passed)
     files.append(io.write_text(out_dir / "paper_comparison.md", md))
     n_targets = sum(r.passed is not None for r in rows)
     n_pass = sum(bool(r.passed) for r in rows)
+    figures = f", fig5a-j.{fmt}, fig6.{fmt}" if plots else ""
     text = (f"{p.name}: {n_pass}/{n_targets} fidelity targets met; wrote {len(files)} files to "
-            f"{shown_as or out_dir} (paper_comparison.md, fig5a-j.png, fig6.png, timeseries/)")
+            f"{shown_as or out_dir} (paper_comparison.md{figures}, timeseries/)")
     missed = [r.metric for r in rows if r.passed is False]
     if missed:
         text += "\nmissed: " + "; ".join(missed)

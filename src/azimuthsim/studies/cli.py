@@ -12,7 +12,7 @@ from typing import Annotated, Any
 
 import typer
 
-from azimuthsim.cli_common import fail, user_errors
+from azimuthsim.cli_common import FormatOpt, NoPlotsOpt, fail, user_errors
 
 
 def _progress() -> Any:
@@ -46,6 +46,8 @@ def register(app: typer.Typer) -> None:
         connect_timeout_s: Annotated[float, typer.Option(
             "--connect-timeout-s", min=0.1, help="How long to try to reach --scheduler, s.")
         ] = 10.0,
+        fmt: FormatOpt = "png",
+        no_plots: NoPlotsOpt = False,
     ) -> None:
         """Run a parameter sweep, Monte Carlo or capability study; resumable: cases already in
         --out are not computed again."""
@@ -69,7 +71,7 @@ def register(app: typer.Typer) -> None:
 
             res = run_study(study, out, scheduler=scheduler, workers=workers,
                             retry_failed=retry_failed, connect_timeout_s=connect_timeout_s,
-                            progress=tick)
+                            progress=tick, fmt=fmt, plots=not no_plots)
         st = res.stats
         rate = (f", {st.computed / st.compute_wall_s:.1f} cases/s on {st.workers} workers"
                 if st.computed and st.compute_wall_s > 0 else "")

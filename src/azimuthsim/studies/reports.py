@@ -1,10 +1,13 @@
-"""The reports of the built-in studies: plots (PNG) and tables (CSV + markdown), all written
+"""The reports of the built-in studies: figures and tables (CSV + markdown), all written
 atomically. Degrees and deg/s appear here (the edge); the store and the summary stay SI.
+
+Figures are written as ``fmt`` (png, svg or pdf; none with ``plots=False``).
 
 * ``envelope``: time to turn and peak slew rate vs turn angle, one panel per load torque, one
   line per healthy-motor count; the slew limits qp-slew can use (mean rate of the largest turn).
 * ``capability``: per bisection curve (every grid point but the direction) the limiting value
-  per direction, as a polar plot and a table; for ``beaufort`` also the wind speed, Hs, Tp and
+  per direction, as a polar plot (lower and upper bounds marked as bounds, Beaufort rings) and
+  a table; for ``beaufort`` also the wind speed, Hs, Tp and
   current of the limit (DNV-ST-0111 Table 2-1).
 * ``monte-carlo``: histograms and box plots of the spec's metrics, one group per grid point,
   and their statistics.
@@ -41,10 +44,11 @@ def _group_label(params: dict[str, Any], keys: Sequence[str]) -> str:
     return ", ".join(_value_label(k, params[k]) for k in keys) or "all cases"
 
 
-def _write_png(path: Path, fig: Any) -> Path:
-    from azimuthsim.plots.common import png_bytes
+def _write_figure(out: Path, stem: str, fig: Any, fmt: str) -> Path:
+    """``fig`` written to ``out/stem.fmt`` (fmt: png, svg or pdf)."""
+    from azimuthsim.plots.common import figure_bytes, figure_name
 
-    return aio.write_bytes(path, png_bytes(fig))
+    return aio.write_bytes(out / figure_name(stem, fmt), figure_bytes(fig, fmt))
 
 
 def _num(v: Any) -> float:
@@ -55,9 +59,7 @@ def _num(v: Any) -> float:
 
 
 def envelope_report(spec: StudySpec, cases: list[Case], records: dict[str, CaseRecord],
-                    out: Path) -> list[Path]:
-    from azimuthsim.plots.common import new_figure
-
+                    out: Path, fmt: str = "png", plots: bool = True) -> list[Path]:
     grid_keys = [k for k, _ in spec.grid]
     panel_key = "load_torque_Nm" if "load_torque_Nm" in grid_keys else None
     line_keys = [k for k in grid_keys if k not in ("turn_angle_deg", panel_key)]
@@ -92,6 +94,35 @@ def envelope_report(spec: StudySpec, cases: list[Case], records: dict[str, CaseR
 
     panels = sorted({r["panel"] for r in rows}, key=lambda v: (v is None, v or 0.0))
     lines = list(dict.fromkeys(r["line"] for r in rows))
+    if plots:
+        files.append(_write_figure(out, "envelope", _envelope_figure(spec, rows, panels, lines),
+                                   fmt))
+
+    # slew limits for allocation: the window slewing.reach predicts from rest (what the DP
+    # loop's qp-slew uses, conservative), beside the mean rate of the largest turn
+    header = ["load (N·m)", "motors", "largest turn (°)", "time to complete (s)",
+              "mean slew rate (°/s)", "peak slew rate (°/s)",
+              "allocation limit per outer period, ahead / back (°)"]
+    table = []
+    for pv in panels:
+        for ln in lines:
+            sel = [r for r in rows if r["panel"] == pv and r["line"] == ln]
+            if not sel:
+                continue
+            r = max(sel, key=lambda r: r["turn_angle_deg"])
+            mean = r["mean_slew_rate_deg_per_s"]
+            table.append([pv if pv is not None else "", ln, r["turn_angle_deg"],
+                          r["time_to_complete_s"], mean if math.isfinite(mean) else "stalls",
+                          r["peak_slew_rate_deg_per_s"],
+                          f"{r['slew_window_ahead_deg']:.3f} / {r['slew_window_back_deg']:.3f}"])
+    files.append(aio.write_text(out / "slew-limits.md", aio.markdown_table(header, table)))
+    return files
+
+
+def _envelope_figure(spec: StudySpec, rows: list[dict[str, Any]], panels: list[Any],
+                     lines: list[str]) -> Any:
+    from azimuthsim.plots.common import new_figure
+
     fig = new_figure((3.6 * max(1, len(panels)), 6.4))
     axes = fig.subplots(2, max(1, len(panels)), squeeze=False, sharex=True)
     colors = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown"]
@@ -120,27 +151,7 @@ def envelope_report(spec: StudySpec, cases: list[Case], records: dict[str, CaseR
     axes[1, 0].set_ylabel("Peak slew rate (°/s)")
     axes[0, 0].legend(fontsize=8)
     fig.suptitle(f"{spec.name}: slewing envelope")
-    files.append(_write_png(out / "envelope.png", fig))
-
-    # slew limits for allocation: the window slewing.reach predicts from rest (what the DP
-    # loop's qp-slew uses, conservative), beside the mean rate of the largest turn
-    header = ["load (N·m)", "motors", "largest turn (°)", "time to complete (s)",
-              "mean slew rate (°/s)", "peak slew rate (°/s)",
-              "allocation limit per outer period, ahead / back (°)"]
-    table = []
-    for pv in panels:
-        for ln in lines:
-            sel = [r for r in rows if r["panel"] == pv and r["line"] == ln]
-            if not sel:
-                continue
-            r = max(sel, key=lambda r: r["turn_angle_deg"])
-            mean = r["mean_slew_rate_deg_per_s"]
-            table.append([pv if pv is not None else "", ln, r["turn_angle_deg"],
-                          r["time_to_complete_s"], mean if math.isfinite(mean) else "stalls",
-                          r["peak_slew_rate_deg_per_s"],
-                          f"{r['slew_window_ahead_deg']:.3f} / {r['slew_window_back_deg']:.3f}"])
-    files.append(aio.write_text(out / "slew-limits.md", aio.markdown_table(header, table)))
-    return files
+    return fig
 
 
 # --------------------------------------------------------------------------- capability
@@ -180,9 +191,8 @@ def capability_rows(spec: StudySpec, states: list[BisectionState]) -> list[dict[
     return rows
 
 
-def capability_report(spec: StudySpec, states: list[BisectionState], out: Path) -> list[Path]:
-    from azimuthsim.plots.common import new_figure
-
+def capability_report(spec: StudySpec, states: list[BisectionState], out: Path,
+                      fmt: str = "png", plots: bool = True) -> list[Path]:
     assert spec.bisection is not None
     b = spec.bisection
     direction = spec.grid[0][0]
@@ -221,34 +231,101 @@ def capability_report(spec: StudySpec, states: list[BisectionState], out: Path) 
           + aio.markdown_table(header, table))
     files.append(aio.write_text(out / "capability.md", md))
 
-    fig = new_figure((7.0, 7.0))
+    if plots:
+        files.append(_write_figure(out, "capability", capability_figure(spec, rows), fmt))
+    return files
+
+
+LOWER_BOUND_GID = "lower-bound"
+UPPER_BOUND_GID = "upper-bound"
+BEAUFORT_RING_GID = "beaufort-ring"
+
+
+def _beaufort_rings(ax: Any, r_max: float) -> None:
+    """Rings at the mean wind speed of each Beaufort number (DNV-ST-0111 Table 2-1) inside the
+    plot, labelled Bf n."""
+    from azimuthsim.studies.beaufort import BEAUFORT_TABLE
+
+    ring = np.linspace(0.0, 2.0 * math.pi, 181)
+    for number, wind, *_ in BEAUFORT_TABLE:
+        if number == 0 or wind > r_max:
+            continue
+        (line,) = ax.plot(ring, np.full(ring.size, wind), color="0.55", lw=0.6, ls=(0, (4, 3)),
+                          zorder=1, label="Beaufort rings (DNV-ST-0111 Table 2-1 mean wind)"
+                          if number == 1 else None)
+        line.set_gid(BEAUFORT_RING_GID)
+        ax.text(math.radians(202.5), wind, f"Bf {number}", fontsize=7, color="0.35",
+                ha="center", va="bottom", zorder=1)
+
+
+def capability_figure(spec: StudySpec, rows: list[dict[str, Any]]) -> Any:
+    """The limit per direction on a polar plot, one curve per :func:`capability_rows` curve.
+    Filled circles: limits found by the bisection; open triangles pointing out, with an arrow:
+    lower bounds (every probe held, the limit lies beyond the sweep's top); open triangles
+    pointing in: upper bounds (no probe held). Segments touching a bound are dotted. For the
+    Beaufort parameter the radius is the wind speed, with Beaufort rings."""
+    from azimuthsim.plots.common import new_figure
+
+    assert spec.bisection is not None
+    b = spec.bisection
+    direction = spec.grid[0][0]
+    beaufort = b.parameter == "beaufort"
+    curves = list(dict.fromkeys(r["curve"] for r in rows))
+    key = "wind_speed_m_per_s" if beaufort else f"{b.parameter}_limit"
+    fig = new_figure((7.5, 8.0))
     ax: Any = fig.add_subplot(projection="polar")
     ax.set_theta_zero_location("N")
     ax.set_theta_direction(-1)
+    r_top = max((float(r[key]) for r in rows if math.isfinite(r[key])), default=1.0)
+    r_max = 1.15 * r_top if r_top > 0 else 1.0  # room for the arrows
     styles = ("-", "--", "-.", ":")
     for i, cv in enumerate(curves):
         sel = sorted((r for r in rows if r["curve"] == cv), key=lambda r: r[direction])
         th = np.radians([r[direction] for r in sel])
-        radius = [r["wind_speed_m_per_s"] if beaufort else r[f"{b.parameter}_limit"]
-                  for r in sel]
-        below = [j for j, r in enumerate(sel) if r["below_first_probe"]]
-        if len(sel) > 1:
-            th = np.append(th, th[0])
-            radius = [*radius, radius[0]]
-        # overlapping curves stay visible: wider lines first, different dashes
-        curve_line: Any = ax.plot(th, radius, marker="o", ms=3, ls=styles[i % len(styles)],
-                                  lw=max(0.8, 3.0 - 0.6 * i), label=cv)[0]
-        if below:
-            ax.plot(th[below], [radius[j] for j in below], "v", ms=7, mfc="none",
-                    color=curve_line.get_color())
+        radius = np.array([float(r[key]) for r in sel])
+        kind = ["lower" if r["at_upper_bound"] else "upper" if r["below_first_probe"]
+                else "limit" for r in sel]
+        colour = f"C{i}"
+        lw = max(0.8, 3.0 - 0.6 * i)  # overlapping curves stay visible: wider lines first
+        n = len(sel)
+        for j in range(n if n > 2 else n - 1):  # closed round the compass
+            k = (j + 1) % n
+            exact = kind[j] == "limit" and kind[k] == "limit"
+            ax.plot([th[j], th[k] if k else th[k] + 2.0 * math.pi], [radius[j], radius[k]],
+                    color=colour, lw=lw if exact else 0.9,
+                    ls=styles[i % len(styles)] if exact else ":")
+        exact_j = [j for j in range(n) if kind[j] == "limit"]
+        ax.plot(th[exact_j], radius[exact_j], "o", ms=3.5, color=colour, lw=lw,
+                ls=styles[i % len(styles)], label=cv)
+        for which, marker, gid in (("lower", "^", LOWER_BOUND_GID),
+                                   ("upper", "v", UPPER_BOUND_GID)):
+            js = [j for j in range(n) if kind[j] == which]
+            if not js:
+                continue
+            (pts,) = ax.plot(th[js], radius[js], marker, ms=7, mfc="none", color=colour,
+                             ls="none")
+            pts.set_gid(gid)
+            if which == "lower":
+                for j in js:
+                    arrow = ax.annotate("", xy=(th[j], min(radius[j] + 0.1 * r_top, r_max)),
+                                        xytext=(th[j], radius[j]),
+                                        arrowprops=dict(arrowstyle="->", color=colour, lw=0.9))
+                    arrow.set_gid(LOWER_BOUND_GID)
+    if beaufort:
+        _beaufort_rings(ax, r_max)
+    ax.set_rmax(r_max)
+    limits_text = ", ".join(f"{m} <= {v:g}" for m, v in b.limits)
     ax.set_title(f"{spec.name}: limiting {'wind speed (m/s)' if beaufort else b.parameter}"
-                 f"\nenvironment direction relative to the bow; {limits_text}"
-                 + ("; ▽: below the first probe" if any(r["below_first_probe"] for r in rows)
-                    else ""), fontsize=9)
-    ax.legend(loc="lower left", bbox_to_anchor=(-0.12, -0.12), fontsize=8)
+                 f"\nenvironment direction relative to the bow; {limits_text}", fontsize=9)
+    ax.plot([], [], "^", ms=7, mfc="none", color="0.3",
+            label=f"\N{GREATER-THAN OR EQUAL TO} (\u2192 beyond the sweep): held at every probe "
+                  f"up to {b.high:g} (not simulated)")
+    if any(r["below_first_probe"] for r in rows):
+        ax.plot([], [], "v", ms=7, mfc="none", color="0.3",
+                label=f"< {b.low + b.resolution:g}: no probe held")
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.06), fontsize=7, ncol=2)
     ax.grid(True, alpha=0.4)
-    files.append(_write_png(out / "capability.png", fig))
-    return files
+    return fig
 
 
 # --------------------------------------------------------------------------- Monte Carlo
@@ -274,7 +351,7 @@ def mc_stats(spec: StudySpec, cases: list[Case], records: dict[str, CaseRecord]
 
 
 def monte_carlo_report(spec: StudySpec, cases: list[Case], records: dict[str, CaseRecord],
-                       out: Path) -> list[Path]:
+                       out: Path, fmt: str = "png", plots: bool = True) -> list[Path]:
     from azimuthsim.plots.common import new_figure
 
     names, data, failed = mc_stats(spec, cases, records)
@@ -303,7 +380,7 @@ def monte_carlo_report(spec: StudySpec, cases: list[Case], records: dict[str, Ca
     n = len(spec.metrics)
     ncols = min(3, n)
     nrows = math.ceil(n / ncols)
-    for kind in ("histograms", "boxplots"):
+    for kind in ("histograms", "boxplots") if plots else ():
         fig = new_figure((4.2 * ncols, 3.2 * nrows))
         axes = np.atleast_1d(fig.subplots(nrows, ncols, squeeze=False)).ravel()
         for ax, m in zip(axes, spec.metrics, strict=False):
@@ -327,16 +404,18 @@ def monte_carlo_report(spec: StudySpec, cases: list[Case], records: dict[str, Ca
             axes[0].legend(fontsize=7)
         draws = spec.random.draws if spec.random else 0
         fig.suptitle(f"{spec.name}: {draws} random draws per group")
-        files.append(_write_png(out / f"monte-carlo-{kind}.png", fig))
+        files.append(_write_figure(out, f"monte-carlo-{kind}", fig, fmt))
     return files
 
 
 def write_report(spec: StudySpec, cases: list[Case], records: dict[str, CaseRecord],
-                 bisections: list[BisectionState] | None, out: Path) -> list[Path]:
+                 bisections: list[BisectionState] | None, out: Path, fmt: str = "png",
+                 plots: bool = True) -> list[Path]:
+    """The spec's report: its tables, and its figures as ``fmt`` unless not ``plots``."""
     if spec.report == "envelope":
-        return envelope_report(spec, cases, records, out)
+        return envelope_report(spec, cases, records, out, fmt, plots)
     if spec.report == "capability" and bisections is not None:
-        return capability_report(spec, bisections, out)
+        return capability_report(spec, bisections, out, fmt, plots)
     if spec.report == "monte-carlo":
-        return monte_carlo_report(spec, cases, records, out)
+        return monte_carlo_report(spec, cases, records, out, fmt, plots)
     return []

@@ -364,8 +364,10 @@ def summary_schema(spec: StudySpec) -> Any:
 def run_study(spec: StudySpec, out: Path, *, scheduler: str | None = None,
               workers: int | None = None, retry_failed: bool = False,
               connect_timeout_s: float = DEFAULT_CONNECT_TIMEOUT_S,
-              progress: ProgressFn | None = None, reports: bool = True) -> StudyResult:
-    """Run (or resume) a study into ``out``: cases/, summary.parquet, the report, run.json."""
+              progress: ProgressFn | None = None, reports: bool = True,
+              fmt: str = "png", plots: bool = True) -> StudyResult:
+    """Run (or resume) a study into ``out``: cases/, summary.parquet, the report (its figures
+    as ``fmt``, none if not ``plots``), run.json."""
     from azimuthsim.studies.store import write_table
 
     out = Path(out)
@@ -407,7 +409,7 @@ def run_study(spec: StudySpec, out: Path, *, scheduler: str | None = None,
     if reports:
         from azimuthsim.studies.reports import write_report
 
-        files += write_report(spec, cases, records, bisections, out)
+        files += write_report(spec, cases, records, bisections, out, fmt, plots)
     files.append(aio.write_json(out / "run.json", {
         "study": spec.name, "source": spec.source, "azimuthsim": __version__,
         **{k: (v if not (isinstance(v, float) and not math.isfinite(v)) else None)
