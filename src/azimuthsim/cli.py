@@ -148,7 +148,7 @@ def step(
             from azimuthsim.plots.paper_figures import write_run_figure
 
             write_run_figure(run, staged[1],
-                             f"{p.name}: {initial_deg:g} deg -> {target_deg:g} deg")
+                             f"{p.name}: {initial_deg:g} deg -> {target_deg:g} deg", fmt)
         raise_if_interrupted()
     s = summary(run)
     typer.echo(

@@ -11,7 +11,6 @@ from functools import wraps
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
 
-import click
 import typer
 from typer.core import TyperGroup
 
@@ -32,8 +31,18 @@ HealthyOpt = Annotated[
 LoadTorqueOpt = Annotated[
     float, typer.Option("--load-torque-Nm", help="Load torque T_L at the motor shaft, N*m.")
 ]
+
+
+def _figure_format(value: str) -> str:
+    """--format: one of io.FIGURE_FORMATS (a click parse error otherwise: one line, exit 2)."""
+    if value not in FIGURE_FORMATS:
+        raise typer.BadParameter(f"{value!r} is not one of {', '.join(FIGURE_FORMATS)}",
+                                 param_hint="--format")
+    return value
+
+
 FormatOpt = Annotated[
-    str, typer.Option("--format", click_type=click.Choice(FIGURE_FORMATS),
+    str, typer.Option("--format", callback=_figure_format, metavar="|".join(FIGURE_FORMATS),
                       help="Figure file format (the files get its suffix).")
 ]
 NoPlotsOpt = Annotated[

@@ -78,12 +78,13 @@ def _check(r: paper.Reported, model: float) -> tuple[str, bool | None]:
 
 
 def _target_on(r: paper.Reported) -> str:
-    """What :func:`_check`'s target is applied to, in words (the reports' column)."""
+    """What :func:`_check`'s target is applied to, in words (the reports' column; no "|",
+    which would split a markdown cell)."""
     if r.quantity == "final_azimuth_rad":
-        return "model - paper (deg)"
+        return "model - paper, deg"
     if r.quantity.startswith("settling"):
         return ""
-    return "|model - paper| / |paper|"
+    return "model vs paper (relative)"
 
 
 def compare(runs: dict[str, SlewingRun]) -> list[ComparisonRow]:
@@ -101,7 +102,7 @@ def compare(runs: dict[str, SlewingRun]) -> list[ComparisonRow]:
         "settling async vs sync 180deg", "-", (12.0 - 10.0) / 10.0, rel,
         (rel - 0.2) / 0.2, "Fig. 6", f"<= {paper.SYNC_ASYNC_TOLERANCE:.0%}",
         bool(rel <= paper.SYNC_ASYNC_TOLERANCE),
-        "the model's |t_async - t_sync| / t_sync (not the deviation from the paper)",
+        "the model value: abs(t_async - t_sync) / t_sync (not model vs paper)",
     ))
     return rows
 

@@ -9,6 +9,7 @@ import math
 from typing import Any
 
 import numpy as np
+from matplotlib import rc_context
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
@@ -45,19 +46,18 @@ def new_figure(figsize: tuple[float, float], dpi: int = DPI) -> Figure:
 
 
 def figure_bytes(fig: Figure, fmt: str = DEFAULT_FORMAT, dpi: int = DPI) -> bytes:
-    """The figure saved as ``fmt`` (no tight-bbox pass: the constrained layout already fits);
-    the figure is cleared afterwards (it is registered nowhere else)."""
+    """The figure saved as ``fmt`` (no tight-bbox pass: the constrained layout already fits),
+    the same bytes for the same figure (no dates, fixed SVG ids); the figure is cleared
+    afterwards (it is registered nowhere else)."""
     check_format(fmt)
     buf = io.BytesIO()
     try:
-        fig.savefig(buf, format=fmt, dpi=dpi, metadata=_METADATA[fmt])
+        # a fixed salt for the SVG element ids (matplotlib draws them at random otherwise)
+        with rc_context({"svg.hashsalt": "azimuthsim"}):
+            fig.savefig(buf, format=fmt, dpi=dpi, metadata=_METADATA[fmt])
     finally:
         fig.clear()  # drop the artists at once
     return buf.getvalue()
-
-
-def png_bytes(fig: Figure, dpi: int = DPI) -> bytes:
-    return figure_bytes(fig, "png", dpi)
 
 
 def thin_indices(y: np.ndarray, max_points: int = MAX_DRAWN_POINTS) -> np.ndarray:

@@ -269,6 +269,8 @@ def _shade_sectors(ax: Any, run: DPRun, spec: ThrusterSpec, *, label: bool) -> i
     for sector, mask in zip(spec.forbidden_sectors_rad, sector_masks(run, spec), strict=True):
         a, b = (math.degrees(x) for x in sector)
         for k in range(math.floor((lo_y - b) / 360.0), math.ceil((hi_y - a) / 360.0) + 1):
+            if a + 360.0 * k >= hi_y or b + 360.0 * k <= lo_y:
+                continue  # outside the axis
             for i0, i1 in _true_runs(mask):
                 t0, t1 = float(t[i0]), float(t[min(i1 + 1, t.size - 1)])
                 r = Rectangle((t0, a + 360.0 * k), t1 - t0, b - a, color="tab:red", alpha=0.15,

@@ -428,11 +428,11 @@ def run_figure(run: SlewingRun, title: str) -> Figure:
     return fig
 
 
-def write_run_figure(run: SlewingRun, path: Path, title: str) -> Path:
-    """The overview of one run (:func:`run_figure`) written atomically to ``path``, in the
-    format its suffix names (.png, .svg or .pdf); returns the path."""
+def write_run_figure(run: SlewingRun, path: Path, title: str, fmt: str | None = None) -> Path:
+    """The overview of one run (:func:`run_figure`) written atomically to ``path`` as ``fmt``
+    (png, svg or pdf; default: the one ``path``'s suffix names); returns the path."""
     path = Path(path)
-    fmt = check_format(path.suffix[1:].lower())
+    fmt = check_format(path.suffix[1:].lower() if fmt is None else fmt)
     fig = run_figure(run, title)
     path.parent.mkdir(parents=True, exist_ok=True)
     write_bytes(path, _bytes(fig, fmt))

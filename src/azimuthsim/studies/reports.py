@@ -254,8 +254,9 @@ def _beaufort_rings(ax: Any, r_max: float) -> None:
                           zorder=1, label="Beaufort rings (DNV-ST-0111 Table 2-1 mean wind)"
                           if number == 1 else None)
         line.set_gid(BEAUFORT_RING_GID)
-        ax.text(math.radians(202.5), wind, f"Bf {number}", fontsize=7, color="0.35",
-                ha="center", va="bottom", zorder=1)
+        ax.text(math.radians(202.5), wind, f"Bf {number}", fontsize=6.5, color="0.35",
+                ha="center", va="bottom", zorder=1,
+                bbox=dict(boxstyle="round,pad=0.1", fc="white", ec="none", alpha=0.7))
 
 
 def capability_figure(spec: StudySpec, rows: list[dict[str, Any]]) -> Any:
@@ -295,8 +296,9 @@ def capability_figure(spec: StudySpec, rows: list[dict[str, Any]]) -> Any:
                     color=colour, lw=lw if exact else 0.9,
                     ls=styles[i % len(styles)] if exact else ":")
         exact_j = [j for j in range(n) if kind[j] == "limit"]
-        ax.plot(th[exact_j], radius[exact_j], "o", ms=3.5, color=colour, lw=lw,
-                ls=styles[i % len(styles)], label=cv)
+        ax.plot(th[exact_j], radius[exact_j], "o", ms=3.5, color=colour, ls="none")
+        ax.plot([], [], marker="o", ms=3.5, color=colour, lw=lw, ls=styles[i % len(styles)],
+                label=cv)
         for which, marker, gid in (("lower", "^", LOWER_BOUND_GID),
                                    ("upper", "v", UPPER_BOUND_GID)):
             js = [j for j in range(n) if kind[j] == which]
@@ -316,10 +318,11 @@ def capability_figure(spec: StudySpec, rows: list[dict[str, Any]]) -> Any:
     ax.set_rmax(r_max)
     limits_text = ", ".join(f"{m} <= {v:g}" for m, v in b.limits)
     ax.set_title(f"{spec.name}: limiting {'wind speed (m/s)' if beaufort else b.parameter}"
-                 f"\nenvironment direction relative to the bow; {limits_text}", fontsize=9)
+                 f"\nenvironment direction relative to the bow; {limits_text}", fontsize=9,
+                 pad=24)  # clear of the 0 deg label
     ax.plot([], [], "^", ms=7, mfc="none", color="0.3",
-            label=f"\N{GREATER-THAN OR EQUAL TO} (\u2192 beyond the sweep): held at every probe "
-                  f"up to {b.high:g} (not simulated)")
+            label="\N{GREATER-THAN OR EQUAL TO}, \u2192: a lower bound (every probe held; the "
+                  f"limit lies beyond, {b.high:g} is not simulated)")
     if any(r["below_first_probe"] for r in rows):
         ax.plot([], [], "v", ms=7, mfc="none", color="0.3",
                 label=f"< {b.low + b.resolution:g}: no probe held")
