@@ -214,7 +214,8 @@ def test_paper_writes_everything(tmp_path: Path) -> None:
         assert (out / name).is_file(), name
     header, _ = (lambda p: (p.open().readline().strip().split(","), None))(
         out / "paper_comparison.csv")
-    assert header == ["metric", "paper", "model", "rel_error"]
+    assert header == ["metric", "paper", "model", "rel_error", "source", "target",
+                      "target_applies_to", "pass"]  # issue 13: the markdown's columns too
     with (out / "paper_comparison.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     for r in rows:

@@ -247,13 +247,14 @@ def sector_masks(run: DPRun, spec: ThrusterSpec) -> list[np.ndarray]:
     active_sectors on the recorded availabilities)."""
     c = run.columns
     names = [s.name for s in run.scenario.thrusters]
-    avail = np.column_stack([np.asarray(c[f"{n}_available"], dtype=bool) for n in names])
-    combos, which = np.unique(avail, axis=0, return_inverse=True)
+    # each row's availabilities as the bits of one integer: a few distinct states to ask about
+    code = sum(np.asarray(c[f"{n}_available"], dtype=np.int64) << j for j, n in enumerate(names))
+    states, which = np.unique(np.asarray(code), return_inverse=True)
     masks = []
     for sector in spec.forbidden_sectors_rad:
-        on = np.array([sector in active_sectors(spec, dict(zip(names, map(bool, row),
-                                                               strict=True)))
-                       for row in combos])
+        on = np.array([sector in active_sectors(spec, {n: bool((int(s) >> j) & 1)
+                                                       for j, n in enumerate(names)})
+                       for s in states], dtype=bool)
         masks.append(on[np.asarray(which).ravel()])
     return masks
 

@@ -370,6 +370,11 @@ def run_study(spec: StudySpec, out: Path, *, scheduler: str | None = None,
     as ``fmt``, none if not ``plots``), run.json."""
     from azimuthsim.studies.store import write_table
 
+    if reports and plots:
+        from azimuthsim.plots.common import check_format
+
+        check_format(fmt)  # before any case runs
+
     out = Path(out)
     resolver = Resolver(spec)
     points = parameter_points(spec)
