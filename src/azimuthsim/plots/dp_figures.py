@@ -22,6 +22,7 @@ from azimuthsim.dp.layout import ThrusterSpec, active_sectors
 from azimuthsim.dp.metrics import FOOTPRINT_HEADING_RAD, FOOTPRINT_RADIUS_M
 from azimuthsim.dp.scenario import DPScenario
 from azimuthsim.dp.simulator import DPRun
+from azimuthsim.dp.vessel import rotation
 from azimuthsim.plots.common import (
     DEFAULT_FORMAT,
     figure_bytes,
@@ -103,11 +104,11 @@ def hull_outline_m(length_m: float, beam_m: float) -> np.ndarray:
 def body_to_north_east(points_b: np.ndarray, north_m: float, east_m: float,
                        heading_rad: float) -> tuple[np.ndarray, np.ndarray]:
     """Body-frame points (x forward, y starboard) placed at the CO's (north, east) with the
-    heading psi (clockwise from north): n = N + x cos psi - y sin psi, e = E + x sin psi +
-    y cos psi (Fossen 2021, eq. 2.41, the yaw rotation R(psi) of the NED frame)."""
-    x, y = points_b[:, 0], points_b[:, 1]
-    c, s = math.cos(heading_rad), math.sin(heading_rad)
-    return north_m + x * c - y * s, east_m + x * s + y * c
+    heading psi (clockwise from north): (n, e) = (N, E) + R(psi) (x, y), R the body-to-NED
+    rotation of the vessel model (dp.vessel.rotation; Fossen 2021, ch. 2)."""
+    r = rotation(heading_rad)[:2, :2]
+    n_e = points_b @ r.T
+    return north_m + n_e[:, 0], east_m + n_e[:, 1]
 
 
 def _draw_hulls(ax: Any, run: DPRun, times_i: np.ndarray) -> None:
