@@ -347,3 +347,19 @@ def test_linear_draws_in_the_chosen_format(tmp_path: Path) -> None:
     assert _images(out) == ["bode.svg", "linear_vs_nonlinear.svg"]
     for name in _images(out):
         assert_valid(out / name, "svg")
+
+
+def test_sweep_draws_the_chosen_format_and_no_plots_none(tmp_path: Path) -> None:
+    spec = tmp_path / "b.toml"
+    spec.write_text('report = "capability"\n[base]\nmodel = "synthetic"\n'
+                    "[grid]\nsleep_s = [0.0, 0.001]\n"
+                    '[bisection]\nparameter = "x"\nlow = 0.0\nhigh = 10.0\nsteps = 3\n'
+                    "[bisection.limits]\nvalue = 3.7\n")
+    for extra, images in ((["--format", "pdf"], ["capability.pdf"]), (["--no-plots"], [])):
+        out = tmp_path / extra[0]
+        res = runner.invoke(app, ["sweep", "--spec", str(spec), "--out", str(out),
+                                  "--workers", "1", *extra])
+        assert res.exit_code == 0, res.stderr
+        assert _images(out) == images
+        assert (out / "capability.md").is_file()  # the tables either way
+    assert_valid(tmp_path / "--format" / "capability.pdf", "pdf")
