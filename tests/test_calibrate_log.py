@@ -129,7 +129,7 @@ def test_the_report_of_a_good_fit(model_fit: LogFitResult, tmp_path: Path) -> No
     header = files.residuals_csv.read_text().splitlines()[0].split(",")
     assert header[:4] == ["time_s", "azimuth_deg_measured", "azimuth_deg_model",
                           "azimuth_deg_residual"]
-    assert files.residuals_png.read_bytes()[:4] == b"\x89PNG"
+    assert files.residuals_figure.read_bytes()[:4] == b"\x89PNG"
 
 
 def test_the_reader_skips_comments_ignores_other_columns_and_unwraps_the_azimuth(

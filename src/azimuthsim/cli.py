@@ -16,8 +16,10 @@ import typer
 
 from azimuthsim import __version__
 from azimuthsim.cli_common import (
+    FormatOpt,
     HealthyOpt,
     LoadTorqueOpt,
+    NoPlotsOpt,
     OneLineErrors,
     ParamsOpt,
     check_out_file,
@@ -78,8 +80,10 @@ def step(
     healthy_motors: HealthyOpt = None,
     params: ParamsOpt = "fs3510-paper",
     plot: Annotated[
-        Path | None, typer.Option("--plot", help="Also write an overview PNG of the run.")
+        Path | None, typer.Option("--plot", help="Also write an overview figure of the run "
+                                                 "(a .png, or the --format's suffix).")
     ] = None,
+    fmt: FormatOpt = "png",
     command_delay_periods: Annotated[
         int, typer.Option("--command-delay-periods",
                           help="Outer periods before the inner loop uses an outer command "
@@ -101,7 +105,7 @@ def step(
             fail(f"{name} = {v!r} deg is out of range: allowed |x| <= {MAX_ANGLE_DEG:g}")
     check_out_file(out, ".csv")
     if plot is not None:
-        check_out_file(plot, ".png")
+        check_out_file(plot, f".{fmt}", "--plot")
         if plot.resolve() == out.resolve():
             fail("--plot and --out name the same file")
 
@@ -157,7 +161,7 @@ def step(
             from azimuthsim.plots.paper_figures import write_run_figure
 
             write_run_figure(run, staged[2],
-                             f"{p.name}: {initial_deg:g} deg -> {target_deg:g} deg")
+                             f"{p.name}: {initial_deg:g} deg -> {target_deg:g} deg", fmt)
         raise_if_interrupted()
     s = summary(run)
     typer.echo(
@@ -175,6 +179,8 @@ def paper(
     out: Annotated[Path, typer.Option("--out", help="Directory for figures and tables.")] = Path(
         "out"),
     params: ParamsOpt = "fs3510-paper",
+    fmt: FormatOpt = "png",
+    no_plots: NoPlotsOpt = False,
 ) -> None:
     """Run every scenario of the paper's Fig. 5 and Fig. 6 and compare with its numbers."""
     from azimuthsim import __version__, io
@@ -188,7 +194,7 @@ def paper(
         task = prog.add_task("", total=11)
         result = paper_report(p, stage, progress=lambda key: prog.update(task, advance=1,
                                                                           description=key),
-                              shown_as=out)
+                              shown_as=out, fmt=fmt, plots=not no_plots)
         raise_if_interrupted()
     typer.echo(result.summary_text)
 
@@ -246,6 +252,7 @@ def linear(
     step_deg: Annotated[
         float, typer.Option("--step-deg", help="Small step for the linear check, deg.")
     ] = 1.0,
+    fmt: FormatOpt = "png",
 ) -> None:
     """Transfer function of eq. (9), its poles, a Bode plot, linear vs nonlinear step."""
     finite("--step-deg", step_deg)
@@ -262,7 +269,7 @@ def linear(
     p = load_params(params)
     with io.staged_folder(out, {"command": "linear", "params": p.name, "step_deg": step_deg,
                                 "version": __version__}) as stage:
-        report = linear_report(p, stage, step_deg=step_deg)
+        report = linear_report(p, stage, step_deg=step_deg, fmt=fmt)
         raise_if_interrupted()
     report = dataclasses.replace(report, bode_png=out / report.bode_png.name,
                                  comparison_png=out / report.comparison_png.name,
@@ -322,6 +329,7 @@ def calibrate(
         str | None, typer.Option("--engine", help="With --data: compiled (numba, default) or "
                                                   "python (the readable loop, slower).")
     ] = None,
+    fmt: FormatOpt = "png",
 ) -> None:
     """Fit the parameters the paper leaves out to its reported Fig. 5 responses, or with
     --data to a measured log (a fit report, its uncertainty and a residual plot)."""
@@ -329,14 +337,15 @@ def calibrate(
     if data is not None:
         _calibrate_to_log(params, out, max_evaluations, data, report, unknowns, load_torque_Nm,
                           healthy_motors, noise, outer_period_s, inner_period_s, no_optimize,
-                          engine)
+                          engine, fmt)
         return
     given = [name for name, v in (("--report", report), ("--unknowns", unknowns),
                                   ("--load-torque-Nm", load_torque_Nm),
                                   ("--healthy-motors", healthy_motors), ("--noise", noise),
                                   ("--outer-period-s", outer_period_s),
                                   ("--inner-period-s", inner_period_s),
-                                  ("--no-optimize", no_optimize or None), ("--engine", engine))
+                                  ("--no-optimize", no_optimize or None), ("--engine", engine),
+                                  ("--format", None if fmt == "png" else fmt))
              if v is not None]
     if given:
         fail(f"{given[0]} needs --data (the fit to a measured log)")
@@ -362,7 +371,7 @@ def _calibrate_to_log(params: str, out: Path, max_evaluations: int, data: Path,
                       healthy_motors: int | None, noise: str | None,
                       outer_period_s: float | None,
                       inner_period_s: float | None, no_optimize: bool,
-                      engine: str | None) -> None:
+                      engine: str | None, fmt: str = "png") -> None:
     """``calibrate --data``: read and check the log, fit, write the set and the report."""
     from azimuthsim import io
     from azimuthsim.analysis.calibration import DEFAULT_UNKNOWNS, unknowns_named
@@ -380,7 +389,7 @@ def _calibrate_to_log(params: str, out: Path, max_evaluations: int, data: Path,
         fail(f"--engine must be one of {', '.join(ENGINES)}, got {engine!r}")
     if report is not None and report.exists() and not report.is_dir():
         fail(f"--report {report} exists and is not a directory")
-    files = log_fit_files(out, report)
+    files = log_fit_files(out, report, fmt)
     for path in files.all()[1:]:
         io.check_output_file(path)
     if any(data.resolve() == path.resolve() for path in files.all()):
@@ -467,6 +476,8 @@ def dp(
                                    help="Metrics from this time on, s (default: the "
                                         "scenario's; it must lie inside the run).")
     ] = None,
+    fmt: FormatOpt = "png",
+    no_plots: NoPlotsOpt = False,
 ) -> None:
     """Run a DP scenario: vessel, environment, DP controller, allocation, thrusters."""
     _check_dp_args(duration_s, out, slewing_params)
@@ -496,7 +507,7 @@ def dp(
         task = prog.add_task("", total=total)
         files, m = stream_run(sc, stage, thrusters=thrusters, allocator=allocator,
                               duration_s=total, seed=rng_seed, engine=engine,
-                              slewing_params=slewing_params,
+                              slewing_params=slewing_params, fmt=fmt, plots=not no_plots,
                               progress=lambda t: prog.update(task, completed=t,
                                                              description=f"{t:.0f} s"))
         raise_if_interrupted()
@@ -514,6 +525,8 @@ def dp_compare(
     duration_s: DpDurationOpt = None,
     seed: SeedOpt = None,
     slewing_params: SlewingParamsOpt = None,
+    fmt: FormatOpt = "png",
+    no_plots: NoPlotsOpt = False,
 ) -> None:
     """Compare ideal/pinv, hydraulic/pinv, hydraulic/qp and hydraulic/qp-slew on a scenario."""
     _check_dp_args(duration_s, out, slewing_params)
@@ -546,7 +559,7 @@ def dp_compare(
             runs = compare_runs(sc, duration_s=duration, seed=rng_seed, progress=tick,
                                 slewing_params=slewing_params)
         raise_if_interrupted()
-        _files, md = comparison_outputs(runs, stage, meta)
+        _files, md = comparison_outputs(runs, stage, meta, fmt=fmt, plots=not no_plots)
         raise_if_interrupted()
     typer.echo(md)
 

@@ -15,6 +15,7 @@ import typer
 from typer.core import TyperGroup
 
 from azimuthsim.errors import AzimuthsimError, finite_number
+from azimuthsim.io import FIGURE_FORMATS
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -29,6 +30,23 @@ HealthyOpt = Annotated[
 ]
 LoadTorqueOpt = Annotated[
     float, typer.Option("--load-torque-Nm", help="Load torque T_L at the motor shaft, N*m.")
+]
+
+
+def _figure_format(value: str) -> str:
+    """--format: one of io.FIGURE_FORMATS (a click parse error otherwise: one line, exit 2)."""
+    if value not in FIGURE_FORMATS:
+        raise typer.BadParameter(f"{value!r} is not one of {', '.join(FIGURE_FORMATS)}",
+                                 param_hint="--format")
+    return value
+
+
+FormatOpt = Annotated[
+    str, typer.Option("--format", callback=_figure_format, metavar="|".join(FIGURE_FORMATS),
+                      help="Figure file format (the files get its suffix).")
+]
+NoPlotsOpt = Annotated[
+    bool, typer.Option("--no-plots", help="Write the data and tables only, no figures.")
 ]
 
 
@@ -149,13 +167,13 @@ def finite(name: str, value: float) -> float:
     return finite_number(value, name)
 
 
-def check_out_file(out: Path, suffix: str) -> None:
+def check_out_file(out: Path, suffix: str, option: str = "--out") -> None:
     """Refuse an output file that could not be written, before any work (a wrong suffix, a
     folder, a missing or unwritable parent, a name too long: io.check_output_file)."""
     from azimuthsim import io
 
     if out.suffix.lower() != suffix:
-        fail(f"--out must name a {suffix} file, got {out}")
+        fail(f"{option} must name a {suffix} file, got {out}")
     io.check_output_file(out)
 
 

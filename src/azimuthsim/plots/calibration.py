@@ -5,12 +5,12 @@ with its +-scale band, in the log's own units."""
 from __future__ import annotations
 
 from azimuthsim.analysis.log_fit import POOR_FIT_NRMS, LogFitResult
-from azimuthsim.plots.common import new_figure, png_bytes
+from azimuthsim.plots.common import figure_bytes, new_figure
 
 ROW_HEIGHT_IN = 2.4
 
 
-def log_fit_figure_png(result: LogFitResult, title: str) -> bytes:
+def log_fit_figure(result: LogFitResult, title: str, fmt: str = "png") -> bytes:
     """The PNG of the residual plot: one row per channel, measured vs model on the left, the
     residual (model - measured) with the band of +-1 and +-3 scales on the right."""
     n = len(result.channels)
@@ -43,4 +43,4 @@ def log_fit_figure_png(result: LogFitResult, title: str) -> bytes:
     for ax in axes[-1]:
         ax.set_xlabel("time from the log's first row [s]")
     fig.suptitle(title, fontsize="medium")
-    return png_bytes(fig)
+    return figure_bytes(fig, fmt)

@@ -24,27 +24,28 @@ from azimuthsim.analysis.log_fit import (
 )
 from azimuthsim.params.loader import params_to_toml
 from azimuthsim.params.schema import SlewingParams
-from azimuthsim.plots.calibration import log_fit_figure_png
+from azimuthsim.plots.calibration import log_fit_figure
 
 
 @dataclass(frozen=True, slots=True)
 class LogFitFiles:
     params_toml: Path
     report_md: Path
-    residuals_png: Path
+    residuals_figure: Path
     residuals_csv: Path
 
     def all(self) -> tuple[Path, Path, Path, Path]:
-        return (self.params_toml, self.report_md, self.residuals_png, self.residuals_csv)
+        return (self.params_toml, self.report_md, self.residuals_figure, self.residuals_csv)
 
 
-def log_fit_files(out_toml: Path, report_dir: Path | None = None) -> LogFitFiles:
+def log_fit_files(out_toml: Path, report_dir: Path | None = None,
+                  fmt: str = "png") -> LogFitFiles:
     """Where the outputs go: the set at ``out_toml``, the report, plot and table named after it
-    (``<stem>_report.md``, ``<stem>_residuals.png`` / ``.csv``) in ``report_dir`` (default:
+    (``<stem>_report.md``, ``<stem>_residuals.<fmt>`` / ``.csv``) in ``report_dir`` (default:
     beside the set)."""
     folder = out_toml.parent if report_dir is None else report_dir
     stem = out_toml.stem
-    return LogFitFiles(out_toml, folder / f"{stem}_report.md", folder / f"{stem}_residuals.png",
+    return LogFitFiles(out_toml, folder / f"{stem}_report.md", folder / f"{stem}_residuals.{fmt}",
                        folder / f"{stem}_residuals.csv")
 
 
@@ -93,7 +94,7 @@ def fit_report_markdown(result: LogFitResult, data: str, files: LogFitFiles) -> 
         f"{'all' if s.healthy_motors is None else s.healthy_motors}, engine {result.engine}",
         f"- fit: least squares in log space (scipy trf), {result.evaluations} model runs; "
         f"{result.status.rstrip('.')}; reduced chi-square {result.reduced_chi2:.4g}",
-        f"- fitted set: `{files.params_toml}`; residual plot: `{files.residuals_png}`; "
+        f"- fitted set: `{files.params_toml}`; residual plot: `{files.residuals_figure}`; "
         f"residual table: `{files.residuals_csv}`",
         "",
         "## Parameters",
@@ -156,20 +157,21 @@ def write_log_fit(result: LogFitResult, data: str, files: LogFitFiles) -> str:
     """Write the four outputs all or nothing; returns the report's markdown."""
     md = fit_report_markdown(result, data, files)
     worst = max(c.nrms for c in result.channels)
-    png = log_fit_figure_png(result, f"{result.start.name} fitted to {Path(data).name}: "
+    figure = log_fit_figure(result, f"{result.start.name} fitted to {Path(data).name}: "
                              f"{'POOR FIT' if result.poor else 'good fit'} (largest normalised "
-                             f"RMS {worst:.3g}, threshold {POOR_FIT_NRMS:g})")
+                             f"RMS {worst:.3g}, threshold {POOR_FIT_NRMS:g})",
+                            files.residuals_figure.suffix.lstrip("."))
     with io.atomic_files(*files.all()) as staged:
         io.write_text(staged[0], params_to_toml(fitted_params(result, data)))
         io.write_text(staged[1], md)
-        io.write_bytes(staged[2], png)
+        io.write_bytes(staged[2], figure)
         io.write_csv(staged[3], residual_table(result))
     return md
 
 
 def summary_text(result: LogFitResult, files: LogFitFiles) -> str:
     """What the command prints: the files, the verdict, each parameter with its 1-sigma."""
-    lines = [f"wrote {files.params_toml}, {files.report_md}, {files.residuals_png}, "
+    lines = [f"wrote {files.params_toml}, {files.report_md}, {files.residuals_figure}, "
              f"{files.residuals_csv} after {result.evaluations} model runs",
              f"  {verdict_line(result)}"]
     for e in result.estimates:

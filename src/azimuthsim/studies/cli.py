@@ -11,7 +11,7 @@ from typing import Annotated
 
 import typer
 
-from azimuthsim.cli_common import fail, progress_bar, user_errors
+from azimuthsim.cli_common import FormatOpt, NoPlotsOpt, fail, progress_bar, user_errors
 from azimuthsim.errors import require_extra
 
 
@@ -37,6 +37,8 @@ def register(app: typer.Typer) -> None:
         connect_timeout_s: Annotated[float, typer.Option(
             "--connect-timeout-s", min=0.1, help="How long to try to reach --scheduler, s.")
         ] = 10.0,
+        fmt: FormatOpt = "png",
+        no_plots: NoPlotsOpt = False,
     ) -> None:
         """Run a parameter sweep, Monte Carlo or capability study on Dask.
 
@@ -63,7 +65,7 @@ def register(app: typer.Typer) -> None:
 
             res = run_study(study, out, scheduler=scheduler, workers=workers,
                             retry_failed=retry_failed, connect_timeout_s=connect_timeout_s,
-                            progress=tick)
+                            progress=tick, fmt=fmt, plots=not no_plots)
         st = res.stats
         rate = (f", {st.computed / st.compute_wall_s:.1f} cases/s on {st.workers} workers"
                 if st.computed and st.compute_wall_s > 0 else "")
