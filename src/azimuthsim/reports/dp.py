@@ -75,6 +75,28 @@ def edge_columns(run: DPRun) -> dict[str, np.ndarray]:
     return edge_block(run.columns)
 
 
+def arrow_table(columns: Mapping[str, np.ndarray]) -> Any:
+    """A pyarrow Table of float64 and bool numpy columns, built from their buffers.
+
+    ``pa.table`` / ``pa.array`` ask pandas whether each column is one of its objects, which
+    imports pandas when it is installed (a third of a second into every DP run that writes its
+    series); building the arrays from the buffers does not. Other dtypes go through pa.array."""
+    import pyarrow as pa
+
+    arrays = []
+    for v in columns.values():
+        a = np.asarray(v)
+        if a.dtype == np.float64:
+            a = np.ascontiguousarray(a)
+            arrays.append(pa.Array.from_buffers(pa.float64(), a.size, [None, pa.py_buffer(a)]))
+        elif a.dtype == np.bool_:
+            bits = np.packbits(a, bitorder="little")  # Arrow's validity-style bit order
+            arrays.append(pa.Array.from_buffers(pa.bool_(), a.size, [None, pa.py_buffer(bits)]))
+        else:
+            arrays.append(pa.array(a))
+    return pa.Table.from_arrays(arrays, names=list(columns))
+
+
 class ParquetSink:
     """A row sink writing timeseries.parquet as the run goes: one row group per block, edge
     units, ``meta`` in the file's key-value metadata. A context manager (closes the file)."""
@@ -93,7 +115,7 @@ class ParquetSink:
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        table = pa.table(edge_block({c: rows[:, j] for j, c in enumerate(self._columns)}))
+        table = arrow_table(edge_block({c: rows[:, j] for j, c in enumerate(self._columns)}))
         if self._writer is None:
             schema = table.schema.with_metadata(self._meta)
             try:
@@ -151,7 +173,7 @@ def parquet_bytes(run: DPRun, meta: Mapping[str, Any] | None = None) -> bytes:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    table = pa.table(edge_columns(run))
+    table = arrow_table(edge_columns(run))
     text = _meta_text(meta or {"azimuthsim": __version__, "scenario": run.scenario.name,
                                "thrusters": run.thrusters_mode, "allocator": run.allocator})
     table = table.replace_schema_metadata({k.encode(): v.encode() for k, v in text.items()})

@@ -96,6 +96,41 @@ def _positive(name: str, value: object, integer: bool = False, minimum: float = 
     return float(value)
 
 
+def nnls_residual(A: Floats, b: Floats) -> float:
+    """min ||A x - b||_2 over x >= 0: the residual of the non-negative least-squares problem.
+
+    Lawson & Hanson's active-set algorithm (Solving Least Squares Problems, 1974, ch. 23,
+    algorithm NNLS), the one scipy.optimize.nnls implements; written out here because the
+    problems are tiny (a few multipliers) and importing scipy.optimize would add about 0.2 s
+    to every DP run. At most 3 n outer iterations, as scipy's default."""
+    m, n = A.shape
+    x = np.zeros(n)
+    passive = np.zeros(n, dtype=bool)
+    tol = 10.0 * np.finfo(float).eps * max(m, n) * max(float(np.abs(A).sum(axis=0).max()), 1.0)
+    w = A.T @ (b - A @ x)
+    for _ in range(3 * n):
+        if passive.all() or not (w[~passive] > tol).any():
+            break
+        passive[int(np.argmax(np.where(passive, -np.inf, w)))] = True
+        for _inner in range(n + 1):  # step back until the passive solution is positive;
+            z = np.zeros(n)  # each pass drops one variable at least, so n + 1 passes suffice
+            z[passive] = np.linalg.lstsq(A[:, passive], b, rcond=None)[0]
+            neg = passive & (z <= tol)
+            if not neg.any():
+                break
+            step = x[neg] - z[neg]  # > 0 where x > 0 >= z; 0 for a variable entering at 0
+            alpha = float(np.min(np.where(step > 0, x[neg] / np.where(step > 0, step, 1.0),
+                                          0.0)))
+            x = x + alpha * (z - x)
+            passive &= x > tol
+            passive[neg & (x <= tol)] = False
+            x[~passive] = 0.0
+            z[~passive] = 0.0
+        x = z
+        w = A.T @ (b - A @ x)
+    return float(np.linalg.norm(A @ x - b))
+
+
 def _signed_multipliers_exist(grad: Floats, E: Floats, sign: Floats) -> bool:
     """Whether grad + E^T nu = 0 has a solution with nu_j * sign_j >= 0 (sign 0: free).
 
@@ -106,9 +141,7 @@ def _signed_multipliers_exist(grad: Floats, E: Floats, sign: Floats) -> bool:
     M = np.hstack([(E[~free] * sign[~free, None]).T, E[free].T, -E[free].T])
     if M.shape[1] == 0:
         return bool(np.max(np.abs(grad), initial=0.0) <= 1e-9)
-    from scipy.optimize import nnls  # rarely needed; scipy.optimize costs ~0.3 s to import
-
-    _, resid = nnls(M, -grad)
+    resid = nnls_residual(M, -grad)
     return bool(resid <= 1e-7 * (1.0 + float(np.max(np.abs(grad)))))
 
 
