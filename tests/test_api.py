@@ -336,3 +336,13 @@ def test_api_doc_block_runs(i: int, doc_session: _DocSession) -> None:
         assert (folder / ns["fmu"]).is_file()
     if "to_dataframe()" in BLOCKS[i] and "dp_df" in ns:
         assert len(ns["dp_df"]) == 201
+
+
+@pytest.mark.parametrize("turn_deg", [0.0, -30.0, 200.0, 360.0, float("nan")])
+def test_turns_outside_0_180_are_refused(turn_deg: float) -> None:
+    """The optimizer (eq. 10) turns the shorter way: a 200 deg request would be timed as a
+    160 deg turn under the key 200, so it is refused."""
+    from azimuthsim.errors import InputError
+
+    with pytest.raises(InputError, match="0 < turn <= 180"):
+        turn_times("fs3510-paper", [90.0, turn_deg], duration_s=1.0)

@@ -257,3 +257,14 @@ def test_step_command_delay_and_engine(tmp_path: Path) -> None:
         out = tmp_path / "bad.csv"
         code, _, err = invoke("step", *base, *bad, "--out", str(out))
         assert code == 2 and "error" in err and not out.exists()
+
+
+def test_the_scenario_option_names_every_shipped_scenario() -> None:
+    from typing import get_args
+
+    from azimuthsim import cli
+
+    help_text = get_args(cli.ScenarioOpt)[1].help
+    shipped = Path(cli.__file__).parent / "dp" / "scenarios"
+    for toml in sorted(shipped.glob("*.toml")):
+        assert toml.stem in help_text, toml.stem

@@ -37,6 +37,23 @@ def test_plain_progress_prints_percentage_elapsed_and_estimate(
     assert "left" in lines[0]  # an estimate once some work is done
 
 
+def test_a_heartbeat_line_comes_while_the_work_reports_nothing(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """A compile or one long case sends no update for minutes: the line still comes, every
+    interval (here 0.1 s, waited for 1 s: several lines, none of them after the exit)."""
+    import time
+
+    with cli_common.PlainProgress("work", 0.1) as prog:
+        task = prog.add_task("", total=10)
+        prog.update(task, completed=3)
+        time.sleep(1.0)
+    after = capsys.readouterr().err.splitlines()
+    time.sleep(0.3)
+    assert capsys.readouterr().err == ""  # the heartbeat stopped with the work
+    assert len(after) >= 2 and all(LINE.match(ln) for ln in after), after
+    assert all(" 30 %" in ln for ln in after)
+
+
 def test_plain_progress_is_silent_for_work_shorter_than_the_interval(
         capsys: pytest.CaptureFixture[str]) -> None:
     assert _drive(capsys, 3600.0, 50) == []

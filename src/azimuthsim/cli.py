@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
@@ -31,6 +31,9 @@ from azimuthsim.cli_common import (
     user_errors,
 )
 from azimuthsim.units import MAX_ANGLE_DEG
+
+if TYPE_CHECKING:
+    from azimuthsim.dp.scenario import DPScenario
 
 app = typer.Typer(
     cls=OneLineErrors,
@@ -104,6 +107,8 @@ def step(
         if abs(v) > MAX_ANGLE_DEG:
             fail(f"{name} = {v!r} deg is out of range: allowed |x| <= {MAX_ANGLE_DEG:g}")
     check_out_file(out, ".csv")
+    if plot is None and fmt != "png":
+        fail(f"--format {fmt} is the format of the --plot figure: give --plot FILE.{fmt}")
     if plot is not None:
         check_out_file(plot, f".{fmt}", "--plot")
         if plot.resolve() == out.resolve():
@@ -420,7 +425,8 @@ def _calibrate_to_log(params: str, out: Path, max_evaluations: int, data: Path,
 ScenarioOpt = Annotated[
     str,
     typer.Option("--scenario", help="Scenario: station-keeping, setpoint-move, heading-change, "
-                 "weather-reversal, motors-lost, thruster-lost, or FILE.toml."),
+                 "weather-reversal, motors-lost, thruster-lost, current-only, current-head, or "
+                 "FILE.toml."),
 ]
 
 
@@ -438,6 +444,26 @@ SlewingParamsOpt = Annotated[
                  "(fs3510-realistic, fs3510-paper, fs3510-physical or FILE.toml); default: the "
                  "layout's (fs3510-realistic for HYSY 286)."),
 ]
+
+
+MetricsStartOpt = Annotated[
+    float | None, typer.Option("--metrics-start-s",
+                               help="Metrics from this time on, s (default: the scenario's; it "
+                                    "must lie inside the run).")
+]
+METRICS_REMEDY = "a longer --duration-s or an earlier --metrics-start-s"
+
+
+def _with_metrics_start(sc: DPScenario, metrics_start_s: float | None) -> DPScenario:
+    """The scenario with ``--metrics-start-s`` (when given) as its metrics start."""
+    if metrics_start_s is None:
+        return sc
+    import dataclasses
+
+    if not (math.isfinite(metrics_start_s) and metrics_start_s >= 0):
+        fail(f"--metrics-start-s = {metrics_start_s!r} s is out of range: allowed 0 <= x "
+             "(inside the run)")
+    return dataclasses.replace(sc, metrics_start_s=float(metrics_start_s))
 
 
 def _check_dp_args(duration_s: float | None, out: Path, slewing_params: str | None) -> None:
@@ -471,32 +497,21 @@ def dp(
                                            "readable path, same answers, slower).")
     ] = "compiled",
     slewing_params: SlewingParamsOpt = None,
-    metrics_start_s: Annotated[
-        float | None, typer.Option("--metrics-start-s",
-                                   help="Metrics from this time on, s (default: the "
-                                        "scenario's; it must lie inside the run).")
-    ] = None,
+    metrics_start_s: MetricsStartOpt = None,
     fmt: FormatOpt = "png",
     no_plots: NoPlotsOpt = False,
 ) -> None:
     """Run a DP scenario: vessel, environment, DP controller, allocation, thrusters."""
     _check_dp_args(duration_s, out, slewing_params)
-    import dataclasses
-
     from azimuthsim import io
     from azimuthsim.dp.metrics import check_metrics_start
     from azimuthsim.dp.scenario import load_scenario
     from azimuthsim.dp.simulator import run_options
     from azimuthsim.reports.dp import run_metadata, stream_run
 
-    sc = load_scenario(scenario)
-    if metrics_start_s is not None:
-        if not (math.isfinite(metrics_start_s) and metrics_start_s >= 0):
-            fail(f"--metrics-start-s = {metrics_start_s!r} s is out of range: allowed 0 <= x "
-                 "(inside the run)")
-        sc = dataclasses.replace(sc, metrics_start_s=float(metrics_start_s))
+    sc = _with_metrics_start(load_scenario(scenario), metrics_start_s)
     total, rng_seed = run_options(sc, thrusters, allocator, engine, duration_s, seed)
-    check_metrics_start(sc.metrics_start_s, total)
+    check_metrics_start(sc.metrics_start_s, total, METRICS_REMEDY)
     meta = run_metadata(sc, seed=rng_seed, duration_s=total,
                         configurations=[(thrusters, allocator)],
                         slewing_params=slewing_params, engine=engine)
@@ -525,6 +540,7 @@ def dp_compare(
     duration_s: DpDurationOpt = None,
     seed: SeedOpt = None,
     slewing_params: SlewingParamsOpt = None,
+    metrics_start_s: MetricsStartOpt = None,
     fmt: FormatOpt = "png",
     no_plots: NoPlotsOpt = False,
 ) -> None:
@@ -541,9 +557,9 @@ def dp_compare(
         run_metadata,
     )
 
-    sc = load_scenario(scenario)
+    sc = _with_metrics_start(load_scenario(scenario), metrics_start_s)
     duration, rng_seed = run_options(sc, "hydraulic", "qp-slew", "compiled", duration_s, seed)
-    check_metrics_start(sc.metrics_start_s, duration)
+    check_metrics_start(sc.metrics_start_s, duration, METRICS_REMEDY)
     meta = run_metadata(sc, seed=rng_seed, duration_s=duration, configurations=COMPARE_CONFIGS,
                         slewing_params=slewing_params)
     total = duration * len(COMPARE_CONFIGS)
@@ -573,6 +589,7 @@ def warmup() -> None:
     kind with the compiled engine."""
     import time
 
+    import azimuthsim.slewing.kernels  # noqa: F401 - every kernel registered before counting
     from azimuthsim import jit
     from azimuthsim.cosim.scheduler import StepScenario, simulate_step
     from azimuthsim.dp.scenario import load_scenario

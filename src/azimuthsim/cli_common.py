@@ -202,10 +202,11 @@ def _clock(seconds: float) -> str:
 
 class PlainProgress:
     """Progress off a terminal (CI logs, nohup, a Dask job): one plain stderr line every
-    ``interval_s`` of wall time at most, with the percentage, the elapsed time and an estimate
-    of the time left (linear in the work done). Nothing is printed for work shorter than one
-    interval, so a short run's stderr stays empty. The rich bar's calls (``add_task``,
-    ``update``) are accepted as they are."""
+    ``interval_s`` of wall time, with the percentage, the elapsed time and an estimate of the
+    time left (linear in the work done). A heartbeat thread prints the line also when the work
+    reports nothing for a while (a compile, one long case). Nothing is printed for work shorter
+    than one interval, so a short run's stderr stays empty. The rich bar's calls
+    (``add_task``, ``update``) are accepted as they are."""
 
     def __init__(self, label: str, interval_s: float, fields_text: str = "") -> None:
         self.label = label
@@ -215,15 +216,27 @@ class PlainProgress:
         self._done = 0.0
         self._fields: dict[str, Any] = {}
         self._start = self._last = 0.0
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._beat: threading.Thread | None = None
 
     def __enter__(self) -> PlainProgress:
         import time
 
         self._start = self._last = time.monotonic()  # the CLI's wall clock, not the model's
+        if self.interval_s > 0:
+            self._beat = threading.Thread(target=self._heartbeat, daemon=True)
+            self._beat.start()
         return self
 
     def __exit__(self, *exc: object) -> None:
-        return None
+        self._stop.set()
+        if self._beat is not None:
+            self._beat.join()
+
+    def _heartbeat(self) -> None:
+        while not self._stop.wait(self.interval_s / 4):
+            self._maybe_print()
 
     def add_task(self, description: str, total: float | None = None, **fields: Any) -> int:
         self._total, self._fields = total, dict(fields)
@@ -232,33 +245,42 @@ class PlainProgress:
     def update(self, task: int, *, advance: float | None = None, completed: float | None = None,
                total: float | None = None, description: str | None = None,
                **fields: Any) -> None:
-        import time
-
         del task, description
         raise_if_interrupted()
-        if total is not None:
-            self._total = total
-        if completed is not None:
-            self._done = completed
-        if advance is not None:
-            self._done += advance
-        self._fields.update(fields)
-        now = time.monotonic()
-        if now - self._last < self.interval_s:
-            return
-        self._last = now
-        elapsed = now - self._start
+        with self._lock:
+            if total is not None:
+                self._total = total
+            if completed is not None:
+                self._done = completed
+            if advance is not None:
+                self._done += advance
+            self._fields.update(fields)
+        self._maybe_print()
+
+    def _maybe_print(self) -> None:
+        import time
+
+        with self._lock:
+            now = time.monotonic()
+            if now - self._last < self.interval_s:
+                return
+            self._last = now
+            text = self._line(now - self._start)
+        typer.echo(text, err=True)
+
+    def _line(self, elapsed: float) -> str:
         text = f"azimuthsim: {self.label}"
+        left = ""
         if self._total:
             frac = min(max(self._done / self._total, 0.0), 1.0)
             text += f" {100 * frac:.0f} %"
-            left = f", about {_clock(elapsed * (1 - frac) / frac)} left" if frac > 0 else ""
+            if frac > 0:
+                left = f", about {_clock(elapsed * (1 - frac) / frac)} left"
         else:
             text += f" {self._done:g} done"
-            left = ""
         if self.fields_text:
             text += " (" + self.fields_text.format(**self._fields) + ")"
-        typer.echo(f"{text}, elapsed {_clock(elapsed)}{left}", err=True)
+        return f"{text}, elapsed {_clock(elapsed)}{left}"
 
 
 def _plain_interval_s() -> float:

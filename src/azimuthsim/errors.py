@@ -45,15 +45,18 @@ class MissingExtraError(AzimuthsimError, ImportError):
 EXTRAS: dict[str, tuple[str, ...]] = {
     "fmu": ("pythonfmu", "fmpy", "libcosimpy"),
     "studies": ("dask", "distributed"),
+    "pandas": ("pandas",),
 }
 
 
-def require_extra(extra: str, what: str) -> None:
-    """Raise :class:`MissingExtraError` naming ``extra`` unless all its modules are importable
-    (found, not imported: the check costs no import time)."""
+def require_extra(extra: str, what: str, modules: tuple[str, ...] | None = None) -> None:
+    """Raise :class:`MissingExtraError` naming ``extra`` unless its modules (or the subset
+    ``modules`` of them that ``what`` needs) are importable (found, not imported: the check
+    costs no import time)."""
     from importlib.util import find_spec
 
-    missing = [m for m in EXTRAS[extra] if find_spec(m) is None]
+    missing = [m for m in (EXTRAS[extra] if modules is None else modules)
+               if find_spec(m) is None]
     if missing:
         raise MissingExtraError(
             f"{what} needs the [{extra}] extra ({', '.join(missing)} not installed): "

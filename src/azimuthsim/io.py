@@ -364,20 +364,16 @@ def write_csv(path: Path, columns: Mapping[str, Sequence[Any] | np.ndarray],
     return path
 
 
-PANDAS_EXTRA = "pandas"
-"""The optional-dependency extra that brings pandas: ``pip install 'azimuthsim[pandas]'``."""
-
-
 def dataframe(columns: Mapping[str, Sequence[Any] | np.ndarray]) -> Any:
     """A pandas DataFrame of equal-length columns, in their order (the ``to_dataframe`` of
-    runs). pandas is optional: without it, an ImportError that names the extra to install."""
+    runs). pandas is optional: without it, errors.MissingExtraError (an ImportError) naming the
+    extra to install."""
     import importlib
 
-    try:
-        pd = importlib.import_module("pandas")
-    except ImportError:
-        raise ImportError(f"a DataFrame needs pandas, an optional dependency: pip install "
-                          f"'azimuthsim[{PANDAS_EXTRA}]' (or pip install pandas)") from None
+    from azimuthsim.errors import require_extra
+
+    require_extra("pandas", "a DataFrame")
+    pd = importlib.import_module("pandas")
     return pd.DataFrame({k: np.asarray(v) for k, v in columns.items()})
 
 

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 from azimuthsim.analysis.metrics import settling_time_s, signed_peak, time_to_fraction_s
 from azimuthsim.cosim.scheduler import StepScenario, healthy_count, simulate_step
+from azimuthsim.errors import InputError
 from azimuthsim.params.schema import SlewingParams
 from azimuthsim.slewing.reach import slew_window_from_rest
 from azimuthsim.slewing.slewing_system import swash_limit
@@ -66,6 +67,11 @@ def slew_constraints(
     progress: Callable[[float], None] | None = None,
 ) -> SlewConstraints:
     n = healthy_count(p, healthy_motors)
+    for turn_deg in turns_deg:
+        if not 0.0 < turn_deg <= 180.0:  # also refuses NaN
+            raise InputError(
+                f"turn {turn_deg!r} deg is out of range: allowed 0 < turn <= 180 deg (the "
+                "optimizer of eq. 10 turns the shorter way: a turn of 200 deg is one of 160)")
     rows = []
     max_change = 0.0
     for turn_deg in turns_deg:

@@ -27,12 +27,14 @@ SELECT_EPS_S = 1e-12
 """A row at t >= metrics start - this counts (row times are multiples of the inner period)."""
 
 
-def check_metrics_start(start_s: float, end_s: float) -> None:
-    """Refuse a metrics window that holds no time: ``start_s`` at or beyond the run's end."""
+def check_metrics_start(start_s: float, end_s: float,
+                        remedy: str = "a longer duration or an earlier metrics_start_s") -> None:
+    """Refuse a metrics window that holds no time: ``start_s`` at or beyond the run's end.
+    ``remedy``: what the caller's user can change (the CLI names its options)."""
     if not start_s < end_s:
         raise InputError(f"metrics_start_s = {start_s:g} s is at or beyond the end of the run "
-                         f"(duration {end_s:g} s): the metrics would cover nothing; give a "
-                         "longer duration or an earlier metrics_start_s")
+                         f"(duration {end_s:g} s): the metrics would cover nothing; give "
+                         f"{remedy}")
 
 
 def _max(a: float | None, b: float) -> float:

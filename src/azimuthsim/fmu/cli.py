@@ -27,7 +27,8 @@ OutOpt = Annotated[
 
 
 def _build(kind: str, params: str, out: Path) -> None:
-    require_extra("fmu", f"azimuthsim fmu {'build' if kind == 'thruster' else 'build-controller'}")
+    require_extra("fmu", f"azimuthsim fmu {'build' if kind == 'thruster' else 'build-controller'}",
+                  ("pythonfmu",))  # building needs pythonfmu only; fmpy, libcosim are hosts
     from azimuthsim.fmu.build import build_fmu, osp_model_description_path
     from azimuthsim.fmu.variables import CONTROLLER_VARIABLES, THRUSTER_VARIABLES
     from azimuthsim.params import load_params

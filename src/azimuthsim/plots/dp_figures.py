@@ -275,8 +275,9 @@ def _shade_sectors(ax: Any, run: DPRun, spec: ThrusterSpec, *, label: bool) -> i
                 continue  # outside the axis
             for i0, i1 in _true_runs(mask):
                 t0, t1 = float(t[i0]), float(t[min(i1 + 1, t.size - 1)])
+                # above the grey span before the metrics start (zorder 0), below the curves
                 r = Rectangle((t0, a + 360.0 * k), t1 - t0, b - a, color="tab:red", alpha=0.15,
-                              lw=0, zorder=0,
+                              lw=0, zorder=1,
                               label=("forbidden sector (in force)" if label and drawn == 0
                                      else None))
                 r.set_gid(FORBIDDEN_SECTOR_GID)
@@ -302,7 +303,7 @@ def azimuths_figure(run: DPRun) -> Figure:
         ax.set_yticks(np.arange(math.ceil(ax.get_ylim()[0] / 90.0) * 90.0,
                                 ax.get_ylim()[1] + 1e-9, 90.0))
         _shade_sectors(ax, run, spec, label=True)
-        _mark_events(ax, run.scenario, float(t[-1]), legend=False)
+        _mark_events(ax, run.scenario, float(t[-1]), legend=ax is axes[0])
         ax.set_ylabel(f"{spec.name} (\N{DEGREE SIGN})")
         ax.set_xlim(0.0, float(t[-1]))
         ax.grid(True, alpha=0.3)

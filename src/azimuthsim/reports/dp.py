@@ -112,7 +112,6 @@ class ParquetSink:
         self._columns = list(columns)
 
     def write_rows(self, rows: np.ndarray) -> None:
-        import pyarrow as pa
         import pyarrow.parquet as pq
 
         table = arrow_table(edge_block({c: rows[:, j] for j, c in enumerate(self._columns)}))
@@ -170,7 +169,6 @@ def parquet_bytes(run: DPRun, meta: Mapping[str, Any] | None = None) -> bytes:
     """An in-memory run's timeseries.parquet, as :class:`ParquetSink` writes it."""
     import io as _io
 
-    import pyarrow as pa
     import pyarrow.parquet as pq
 
     table = arrow_table(edge_columns(run))

@@ -67,7 +67,9 @@ def register(app: typer.Typer) -> None:
                             retry_failed=retry_failed, connect_timeout_s=connect_timeout_s,
                             progress=tick, fmt=fmt, plots=not no_plots)
         st = res.stats
-        rate = (f", {st.computed / st.compute_wall_s:.1f} cases/s on {st.workers} workers"
+        plural = "" if st.workers == 1 else "s"
+        rate = (f", {st.computed / st.compute_wall_s:.1f} cases/s on {st.workers} "
+                f"worker{plural}"
                 if st.computed and st.compute_wall_s > 0 else "")
         failed = f", {st.failed} failed (error column of summary.parquet)" if st.failed else ""
         typer.echo(f"{study.name}: {st.cases} cases ({st.computed} computed, {st.cached} from "
