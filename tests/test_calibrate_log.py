@@ -7,19 +7,29 @@ that no test waits for numba's compiler; the two fits are made once for the modu
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
+import typer
 from typer.testing import CliRunner
 
 from azimuthsim import io
-from azimuthsim.analysis.calibration import unknowns_named, with_values
+from azimuthsim.analysis.calibration import (
+    DEFAULT_UNKNOWNS,
+    default_unknowns,
+    flow_limit_can_act,
+    unknown_name,
+    unknowns_named,
+    with_values,
+)
 from azimuthsim.analysis.log_fit import (
     POOR_FIT_NRMS,
     HeldSetpoint,
     LogFitResult,
+    bound_hit,
     fit_log,
     log_from_columns,
     log_scenario,
@@ -29,7 +39,12 @@ from azimuthsim.analysis.log_fit import (
 from azimuthsim.cli import app
 from azimuthsim.cosim.scheduler import StepScenario
 from azimuthsim.params import SlewingParams, load_params
-from azimuthsim.reports.calibration import log_fit_files, write_log_fit
+from azimuthsim.reports.calibration import (
+    log_fit_files,
+    summary_text,
+    verdict_line,
+    write_log_fit,
+)
 
 UNKNOWNS = unknowns_named(["pump.swash_limit_rad", "pump.swash_time_constant_s",
                            "motor.coulomb_friction_coefficient"])
@@ -122,10 +137,16 @@ def test_the_report_of_a_good_fit(model_fit: LogFitResult, tmp_path: Path) -> No
     md = write_log_fit(model_fit, "model.csv", files)
     assert "**Verdict: good fit" in md and "POOR" not in md
     q = load_params(str(files.params_toml))
+    assert q.name == "fs3510-realistic-fit-model"  # not the shipped set's name
+    assert "from fs3510-realistic" in q.description
     for e in model_fit.estimates:
         section, field = e.name.split(".")
         assert getattr(getattr(q, section), field) == e.value
         assert f"| {e.name} |" in md
+    # units as a reader writes them, not the column suffixes
+    assert "| flow_L_per_s | L/s |" in md and "| motor_speed_rpm | rpm |" in md
+    assert "`fs3510-realistic-fit-model`" not in md and "named fs3510-realistic-fit-model" in md
+    assert md.endswith(".\n")
     header = files.residuals_csv.read_text().splitlines()[0].split(",")
     assert header[:4] == ["time_s", "azimuth_deg_measured", "azimuth_deg_model",
                           "azimuth_deg_residual"]
@@ -137,10 +158,10 @@ def test_the_reader_skips_comments_ignores_other_columns_and_unwraps_the_azimuth
     t = np.arange(40) * 0.1
     az = (350.0 + 2.0 * t) % 360.0  # a wrapped reading crossing 360 -> 0
     path = tmp_path / "log.csv"
-    io.write_csv(path, {"time_s": t + 100.0, "setpoint_deg": np.full(t.size, 10.0),
-                        "azimuth_deg": az, "note": ["x"] * t.size}, comments=["a trial"])
+    rows = "".join(f"{x + 100.0:.17g},10.0,{a:.17g},x,\n" for x, a in zip(t, az, strict=True))
+    path.write_text("# a trial\n\ntime_s,setpoint_deg,azimuth_deg,note,\n" + rows)
     log = read_log(path)
-    assert log.ignored == ("note",)
+    assert log.ignored == ("note",)  # the unnamed column of the trailing comma: not listed
     np.testing.assert_allclose(np.degrees(log.channels[0].values), 350.0 + 2.0 * t, atol=1e-9)
     s = log_scenario(log)
     assert s.duration_s == pytest.approx(3.9) and s.initial_azimuth_rad == pytest.approx(
@@ -191,7 +212,7 @@ BAD_LOGS = [
     ("a NaN", _nan_row, "data row 18: azimuth_deg = nan"),
     ("too short", lambda: {k: np.asarray(v)[:10] for k, v in _good().items()}, "too short"),
     ("shorter than two outer periods", lambda: _good(n=30, dt=0.05), "too short"),
-    ("time not increasing", _backwards, "not increasing at data row 51"),
+    ("time not increasing", _backwards, "not increasing at data row 51 ("),
     ("1 kHz log", lambda: _good(n=3000, dt=0.001), "cannot resolve"),
     ("a load column", lambda: {**_good(), "load_torque_Nm": np.zeros(300)},
      "--load-torque-Nm"),
@@ -215,6 +236,7 @@ def test_a_log_it_cannot_use_is_refused_in_one_line(tmp_path: Path, make: object
                         "--engine", "python"])
     assert code == 2 and len(lines) == 1, lines
     assert lines[0].startswith("azimuthsim: error: ") and needle in lines[0], lines[0]
+    assert "np." not in lines[0], lines[0]  # plain numbers, not numpy reprs
     assert sorted(p.name for p in tmp_path.iterdir()) == ["log.csv"], "a file was written"
 
 
@@ -282,3 +304,122 @@ def test_calibrate_data_writes_a_loadable_set_and_its_report(tmp_path: Path) -> 
     assert "fitted to the log" in q.description
     md = (tmp_path / "rep/fit_report.md").read_text()
     assert "| azimuth_deg | deg | 0.05 (given) |" in md
+
+
+# ------------------------------------------------- identification, alignment, the budget
+
+SHORT_SETPOINT = HeldSetpoint(np.array([0.0, 1.0]), np.radians([0.0, 60.0]))
+
+
+@pytest.fixture(scope="module")
+def cut_log() -> dict[str, np.ndarray]:
+    """An 8 s, 10 Hz log of fs3510-realistic itself (0 -> 60 deg at 1 s) with the sensor
+    noise, its first 0.5 s cut: its first row is half an outer period after a tick."""
+    cols = synthetic_log(load_params("fs3510-realistic"),
+                         StepScenario(target_rad=0.0, duration_s=8.5), SHORT_SETPOINT,
+                         sample_every=10, noise=NOISE, seed=3)
+    return {k: v[5:] for k, v in cols.items()}
+
+
+def _fit_cut(cols: dict[str, np.ndarray], phase_s: float) -> LogFitResult:
+    log = log_from_columns(cols, "cut")
+    return fit_log(load_params("fs3510-realistic"), log,
+                   log_scenario(log, outer_phase_s=phase_s),
+                   unknowns_named(["pump.swash_limit_rad", "pump.flow_limit_m3_per_s"]),
+                   engine="python", max_evaluations=6, outer_phase_s=phase_s)
+
+
+@pytest.fixture(scope="module")
+def cut_fits(cut_log: dict[str, np.ndarray]) -> tuple[LogFitResult, LogFitResult]:
+    return _fit_cut(cut_log, 0.0), _fit_cut(cut_log, 0.5)
+
+
+def test_a_log_that_starts_between_outer_ticks_fits_with_its_phase(
+        cut_fits: tuple[LogFitResult, LogFitResult]) -> None:
+    """Taken as starting on a tick, the cut log's setpoint acts half a second late: every
+    channel misses by far more than its noise, and the verdict names the alignment. With
+    --outer-phase-s 0.5 the model is the log's own: normalised RMS about 1 (within 0.5..1.5:
+    80 samples a channel, and the swash range fitted to them)."""
+    aligned_wrong, aligned = cut_fits
+    assert aligned_wrong.poor
+    assert max(c.nrms for c in aligned_wrong.channels) > 10.0 * POOR_FIT_NRMS
+    assert "first row is an outer-loop tick" in verdict_line(aligned_wrong)
+    assert not aligned.poor
+    for c in aligned.channels:
+        assert 0.5 <= c.nrms <= 1.5, (c.channel.column, c.nrms)
+    [swash, _flow] = aligned.estimates
+    true = load_params("fs3510-realistic").pump.swash_limit_rad
+    assert abs(swash.value - true) <= 4.0 * swash.sigma and swash.sigma < 0.05 * true
+
+
+def test_a_parameter_the_log_does_not_identify_is_kept_and_named(
+        cut_fits: tuple[LogFitResult, LogFitResult], tmp_path: Path) -> None:
+    """fs3510-realistic's 1700 rpm limit caps the delivery at 2.14e-3 m^3/s, below its flow
+    limit 2.709e-3: the flow limit never acts, its 1-sigma is infinite, and the set written
+    keeps its start value; the summary, the report, the verdict and the description say so."""
+    _, fit = cut_fits
+    [_swash, flow] = fit.estimates
+    assert not flow.identified and flow.value == flow.start == 2.709e-3
+    files = log_fit_files(tmp_path / "fit.toml")
+    md = write_log_fit(fit, "cut.csv", files)
+    q = load_params(str(files.params_toml))
+    assert q.pump.flow_limit_m3_per_s == flow.start
+    assert q.name == "fs3510-realistic-fit-cut"
+    assert "pump.flow_limit_m3_per_s not identified by this log: kept at start value" in (
+        q.description)
+    assert "pump.swash_limit_rad fitted" in q.description
+    assert "pump.flow_limit_m3_per_s fitted" not in q.description
+    verdict = verdict_line(fit)
+    assert verdict.startswith("good fit") and "pump.flow_limit_m3_per_s not identified" in verdict
+    assert "not identified by this log: kept at start value" in md.split("## Parameters")[1]
+    assert "pump.flow_limit_m3_per_s = 0.002709 m^3/s: not identified" in summary_text(fit, files)
+
+
+def test_default_unknowns_leave_out_a_flow_limit_that_cannot_act() -> None:
+    realistic, paper = load_params("fs3510-realistic"), load_params("fs3510-paper")
+    assert not flow_limit_can_act(realistic) and flow_limit_can_act(paper)
+    names = [unknown_name(u) for u in default_unknowns(realistic)]
+    assert "pump.flow_limit_m3_per_s" not in names and len(names) == 3
+    assert default_unknowns(paper) == DEFAULT_UNKNOWNS
+    # a speed limit high enough that the delivery reaches the flow limit: it acts again
+    fast = dataclasses.replace(realistic, controller=dataclasses.replace(
+        realistic.controller, motor_speed_limit_rad_per_s=300.0))
+    assert flow_limit_can_act(fast)
+
+
+def test_an_estimate_near_a_bound_is_at_the_bound() -> None:
+    """Within 1 % of the box's log-width of a bound counts, as scipy's active mask does; the
+    flow limit at 99 % of its upper bound 4.5e-3 is at it."""
+    low, high = math.log(1e-3), math.log(4.5e-3)
+    assert bound_hit(math.log(0.99 * 4.5e-3), low, high) == "upper"
+    assert bound_hit(math.log(1.005e-3), low, high) == "lower"
+    assert bound_hit(math.log(2.7e-3), low, high) == ""
+    assert bound_hit(math.log(2.7e-3), low, high, active=1) == "upper"
+    assert bound_hit(math.log(0.97 * 4.5e-3), low, high) == ""
+
+
+def test_the_budget_covers_one_jacobian_and_the_phase_an_outer_period(tmp_path: Path) -> None:
+    log = _write(tmp_path / "log.csv", _good())
+    for extra, needle in ((["--max-evaluations", "3"], "max evaluations 3 is below the 5 "
+                                                       "model runs"),
+                          (["--outer-phase-s", "1"], "outer phase = 1.0 s is out of range: "
+                                                     "allowed 0 <= x < 1"),
+                          (["--outer-phase-s", "-0.1"], "out of range")):
+        code, lines = _cli(["calibrate", "--data", str(log), "--unknowns",
+                            "pump.swash_limit_rad,pump.swash_time_constant_s,"
+                            "pump.flow_limit_m3_per_s,motor.coulomb_friction_coefficient",
+                            *extra, "--engine", "python", "--out", str(tmp_path / "fit.toml")])
+        assert code == 2 and len(lines) == 1 and needle in lines[0], (extra, lines)
+    code, lines = _cli(["calibrate", "--outer-phase-s", "0.5", "--out",
+                        str(tmp_path / "fit.toml")])
+    assert code == 2 and "--outer-phase-s needs --data" in lines[0], lines
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["log.csv"]
+
+
+def test_calibrate_help_is_one_line_and_names_the_data_options() -> None:
+    command = typer.main.get_command(app).commands["calibrate"]  # type: ignore[attr-defined]
+    assert command.help.splitlines()[0] == ("Fit a parameter set to the paper's peaks, or to "
+                                            "a measured log.")
+    helps = {p.name: p.help for p in command.params}
+    assert helps["healthy_motors"].startswith("With --data")
+    assert helps["outer_phase_s"].startswith("With --data")

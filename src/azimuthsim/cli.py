@@ -285,7 +285,9 @@ def calibrate(
         "out/calibrated.toml"),
     max_evaluations: Annotated[
         int, typer.Option("--max-evaluations", min=1, help="Objective evaluations (budget; "
-                                                           "with --data: model runs).")
+                                                           "with --data: model runs, the "
+                                                           "Jacobian's included, at least "
+                                                           "the unknowns + 1).")
     ] = 300,
     data: Annotated[
         Path | None, typer.Option("--data", help="Fit to this measured log instead of the "
@@ -300,14 +302,17 @@ def calibrate(
     unknowns: Annotated[
         str | None, typer.Option("--unknowns", help="With --data: the parameters to fit, "
                                  "comma-separated section.field, e.g. pump.swash_limit_rad "
-                                 "(default: the swash range and lag, the flow limit and the "
-                                 "Coulomb friction; docs/calibration.md).")
+                                 "(default: the swash range and lag, the flow limit where it "
+                                 "can act, and the Coulomb friction; docs/calibration.md).")
     ] = None,
     load_torque_Nm: Annotated[
         float | None, typer.Option("--load-torque-Nm", help="With --data: the load torque T_L "
                                    "at the motor shaft during the log, N*m (default 0).")
     ] = None,
-    healthy_motors: HealthyOpt = None,
+    healthy_motors: Annotated[
+        int | None, typer.Option("--healthy-motors", help="With --data: healthy motors during "
+                                 "the log (default: all).")
+    ] = None,
     noise: Annotated[
         str | None, typer.Option("--noise", help="With --data: sensor noise sigmas that replace "
                                  "the ones estimated from the log, COLUMN=SIGMA,... in the "
@@ -316,6 +321,11 @@ def calibrate(
     outer_period_s: Annotated[
         float | None, typer.Option("--outer-period-s", help="With --data: outer (DP) loop "
                                    "period, s (default 1).")
+    ] = None,
+    outer_phase_s: Annotated[
+        float | None, typer.Option("--outer-phase-s", help="With --data: time of the first "
+                                   "outer-loop tick after the log's first row, s, below the "
+                                   "outer period (default 0: the first row is a tick).")
     ] = None,
     inner_period_s: Annotated[
         float | None, typer.Option("--inner-period-s", help="With --data: inner (hydraulic) "
@@ -331,18 +341,21 @@ def calibrate(
     ] = None,
     fmt: FormatOpt = "png",
 ) -> None:
-    """Fit the parameters the paper leaves out to its reported Fig. 5 responses, or with
-    --data to a measured log (a fit report, its uncertainty and a residual plot)."""
+    """Fit a parameter set to the paper's peaks, or to a measured log.
+
+    Without --data: the parameters the paper leaves out, fitted to its Fig. 5 responses.
+    With --data: to a measured log, with a fit report, 1-sigmas and a residual plot."""
     check_out_file(out, ".toml")
     if data is not None:
         _calibrate_to_log(params, out, max_evaluations, data, report, unknowns, load_torque_Nm,
                           healthy_motors, noise, outer_period_s, inner_period_s, no_optimize,
-                          engine, fmt)
+                          engine, fmt, outer_phase_s)
         return
     given = [name for name, v in (("--report", report), ("--unknowns", unknowns),
                                   ("--load-torque-Nm", load_torque_Nm),
                                   ("--healthy-motors", healthy_motors), ("--noise", noise),
                                   ("--outer-period-s", outer_period_s),
+                                  ("--outer-phase-s", outer_phase_s),
                                   ("--inner-period-s", inner_period_s),
                                   ("--no-optimize", no_optimize or None), ("--engine", engine),
                                   ("--format", None if fmt == "png" else fmt))
@@ -371,17 +384,18 @@ def _calibrate_to_log(params: str, out: Path, max_evaluations: int, data: Path,
                       healthy_motors: int | None, noise: str | None,
                       outer_period_s: float | None,
                       inner_period_s: float | None, no_optimize: bool,
-                      engine: str | None, fmt: str = "png") -> None:
+                      engine: str | None, fmt: str = "png",
+                      outer_phase_s: float | None = None) -> None:
     """``calibrate --data``: read and check the log, fit, write the set and the report."""
     from azimuthsim import io
-    from azimuthsim.analysis.calibration import DEFAULT_UNKNOWNS, unknowns_named
+    from azimuthsim.analysis.calibration import default_unknowns, unknowns_named
     from azimuthsim.analysis.log_fit import fit_log, log_scenario, parse_noise, read_log
     from azimuthsim.cosim.scheduler import ENGINES
     from azimuthsim.params import load_params
     from azimuthsim.reports.calibration import log_fit_files, summary_text, write_log_fit
 
     for name, v in (("--load-torque-Nm", load_torque_Nm), ("--outer-period-s", outer_period_s),
-                    ("--inner-period-s", inner_period_s)):
+                    ("--inner-period-s", inner_period_s), ("--outer-phase-s", outer_phase_s)):
         if v is not None:
             finite(name, v)
     engine = engine or "compiled"
@@ -395,19 +409,20 @@ def _calibrate_to_log(params: str, out: Path, max_evaluations: int, data: Path,
     if any(data.resolve() == path.resolve() for path in files.all()):
         fail(f"--data {data} is also an output: the log would be overwritten")
     sigmas = parse_noise(noise) if noise is not None else None
-    fit_names = DEFAULT_UNKNOWNS if unknowns is None else unknowns_named(
-        [n.strip() for n in unknowns.split(",") if n.strip()])
     p = load_params(params)
+    fit_names = default_unknowns(p) if unknowns is None else unknowns_named(
+        [n.strip() for n in unknowns.split(",") if n.strip()])
     log = read_log(data)
     scenario = log_scenario(
         log, inner_period_s=0.01 if inner_period_s is None else inner_period_s,
         outer_period_s=1.0 if outer_period_s is None else outer_period_s,
         optimize=not no_optimize, load_torque_Nm=load_torque_Nm or 0.0,
-        healthy_motors=healthy_motors)
+        healthy_motors=healthy_motors, outer_phase_s=outer_phase_s or 0.0)
     with progress_bar(max_evaluations, "calibration", engine=engine) as prog:
         task = prog.add_task("", total=max_evaluations)
         res = fit_log(p, log, scenario, fit_names, engine=engine,
                       max_evaluations=max_evaluations, noise=sigmas,
+                      outer_phase_s=outer_phase_s or 0.0,
                       progress=lambda n, c: prog.update(task, completed=n,
                                                         description=f"cost {c:.4g}"))
     raise_if_interrupted()

@@ -141,6 +141,28 @@ DEFAULT_UNKNOWNS: tuple[Unknown, ...] = tuple(u for u in PAPER_UNKNOWNS
 paper's own results fix J, docs/parameters.md)."""
 
 
+def flow_limit_can_act(p: SlewingParams) -> bool:
+    """Whether the pump's flow limiter can ever cut the delivery of ``p``: not when the
+    controller's motor-speed limit already caps the swash so that the delivery feeds every
+    installed motor at omega_max (saturation of eq. 11, slewing.pd_controller.
+    speed_limited_swash: delivery <= D_M * omega_max) below the flow limit, e.g.
+    fs3510-realistic (1700 rpm: 2.14e-3 < 2.709e-3 m^3/s)."""
+    omega_max = p.controller.motor_speed_limit_rad_per_s
+    if omega_max <= 0.0:  # no speed limit (the paper's controller)
+        return True
+    capped = p.total_displacement_m3_per_rad(p.motor.motors_installed) * omega_max
+    return bool(capped > p.pump.flow_limit_m3_per_s)
+
+
+def default_unknowns(p: SlewingParams) -> tuple[Unknown, ...]:
+    """What ``calibrate --data`` frees by default for the set ``p``: :data:`DEFAULT_UNKNOWNS`,
+    less the flow limit where it cannot act (:func:`flow_limit_can_act`): a log of that set
+    cannot identify it."""
+    if flow_limit_can_act(p):
+        return DEFAULT_UNKNOWNS
+    return tuple(u for u in DEFAULT_UNKNOWNS if u.field != "flow_limit_m3_per_s")
+
+
 def unknowns_named(names: Sequence[str]) -> tuple[Unknown, ...]:
     """The :data:`PAPER_UNKNOWNS` of the given ``section.field`` names, or InputError."""
     known = {unknown_name(u): u for u in PAPER_UNKNOWNS}

@@ -28,7 +28,13 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from azimuthsim import io, units
-from azimuthsim.analysis.calibration import DEFAULT_UNKNOWNS, LogSpaceSearch, Unknown, unknown_name
+from azimuthsim.analysis.calibration import (
+    DEFAULT_UNKNOWNS,
+    LogSpaceSearch,
+    Unknown,
+    unknown_name,
+    with_values,
+)
 from azimuthsim.cosim.recorder import run_table
 from azimuthsim.cosim.scheduler import (
     SlewingRun,
@@ -90,6 +96,11 @@ INVALID_RESIDUAL = 1e6
 """Each normalised residual of a trial set that is invalid or diverges (least squares needs
 numbers): 1e6 scales is at least 1000 spans, above any valid set's."""
 
+BOUND_PROXIMITY = 0.01
+"""An estimate is at a bound when it lies within this fraction of its box's width in log space
+of the bound (or scipy's active mask says so): a value pressed against a bound by a flat or
+falling cost, whose 1-sigma means little."""
+
 DIFF_STEP = 1e-3
 """Finite-difference step of the Jacobian in log space: 0.1 % of each parameter, far above the
 model's rounding (the run is deterministic, 1e-12 relative) and small against any fit's
@@ -112,6 +123,17 @@ class Channel:
 
     def to_log_unit(self, si: np.ndarray | float) -> np.ndarray:
         return np.asarray(si, dtype=float) / self.factor
+
+    @property
+    def unit_label(self) -> str:
+        """The unit as printed in reports and plots (``L/s``, ``m³/s``, ``rad/s``)."""
+        return unit_label(self.unit)
+
+
+def unit_label(suffix: str) -> str:
+    """A column's unit suffix as a reader writes it: ``L_per_min`` -> ``L/min``, ``m3_per_s``
+    -> ``m³/s``."""
+    return suffix.replace("_per_", "/").replace("m3", "m\N{SUPERSCRIPT THREE}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -143,6 +165,8 @@ def _classify(header: Sequence[str], source: str) -> tuple[dict[str, tuple[str, 
     used: dict[str, tuple[str, str]] = {}
     ignored: list[str] = []
     for name in header:
+        if not name:  # an unnamed column (a trailing comma of a spreadsheet's export)
+            continue
         for base, option in OPERATING_COLUMNS.items():
             if name == base or name.startswith(base + "_"):
                 raise InputError(f"{source}: column {name!r}: the model holds it constant over "
@@ -209,7 +233,7 @@ def log_from_columns(columns: Mapping[str, Sequence[float] | np.ndarray],
     if back.size:
         i = int(back[0])
         raise InputError(f"{source}: time_s is not increasing at data row {i + 2} "
-                         f"({t[i + 1]!r} s after {t[i]!r} s)")
+                         f"({float(t[i + 1])!r} s after {float(t[i])!r} s)")
     channels = tuple(by_base[q.base] for q in CHANNELS if q.base in by_base)
     for ch in channels:
         if np.ptp(ch.values) == 0.0:
@@ -276,12 +300,29 @@ class HeldSetpoint:
         return held
 
 
+OUTER_PHASE_SPEC = FieldSpec("number", "s", "time of the first outer-loop tick after the log's "
+                             "first row, below the outer period")
+
+
+def outer_lead_s(outer_phase_s: float, outer_period_s: float) -> float:
+    """How long before the log's first row the model starts: at the outer tick before it,
+    ``outer_period_s - outer_phase_s`` (0 when the first row is a tick). The phase must lie in
+    [0, outer period) (InputError otherwise). The model's first outer update then samples the
+    log's first setpoint, as the loop's last tick before the log did when the logged setpoint
+    is the loop's command (held between its ticks)."""
+    phase = check_value(outer_phase_s, OUTER_PHASE_SPEC._replace(
+        range=(0.0, outer_period_s, False, True)), "outer phase", InputError)
+    return 0.0 if phase == 0.0 else outer_period_s - phase
+
+
 def log_scenario(log: MeasuredLog, *, inner_period_s: float = 0.01, outer_period_s: float = 1.0,
                  optimize: bool = True, load_torque_Nm: float = 0.0,
-                 healthy_motors: int | None = None) -> StepScenario:
-    """The run that reproduces the log: from the log's first azimuth, over its whole length
-    (rounded up to whole inner periods). Refuses (InputError) a log the clock cannot resolve
-    (a sample interval shorter than the inner period) or shorter than two outer periods."""
+                 healthy_motors: int | None = None, outer_phase_s: float = 0.0) -> StepScenario:
+    """The run that reproduces the log: from rest at the log's first azimuth, from the outer
+    tick at or before its first row (``outer_phase_s``: the first tick's time after the first
+    row, :func:`outer_lead_s`) to its end (rounded up to whole inner periods). Refuses
+    (InputError) a log the clock cannot resolve (a sample interval shorter than the inner
+    period) or shorter than two outer periods. Give :func:`fit_log` the same phase."""
     probe = StepScenario(target_rad=float(log.setpoint.values[0]), duration_s=inner_period_s,
                          inner_period_s=inner_period_s, outer_period_s=outer_period_s)
     clock = probe.clock
@@ -296,7 +337,8 @@ def log_scenario(log: MeasuredLog, *, inner_period_s: float = 0.01, outer_period
     if elapsed < 2.0 * clock.outer_period_s:
         raise InputError(f"{log.source}: the log spans {elapsed:g} s: too short, at least two "
                          f"outer periods ({2.0 * clock.outer_period_s:g} s) are needed")
-    n_ticks = math.ceil(elapsed / clock.inner_period_s - 1e-6)
+    lead = outer_lead_s(outer_phase_s, clock.outer_period_s)
+    n_ticks = math.ceil((elapsed + lead) / clock.inner_period_s - 1e-6)
     return StepScenario(
         target_rad=float(log.setpoint.values[0]),
         duration_s=n_ticks * clock.inner_period_ns / NS_PER_S,
@@ -365,10 +407,28 @@ class Estimate:
     low: float
     high: float
     at_bound: str  # "", "lower" or "upper"
+    searched: float = math.nan  # where the search ended (= value when identified)
+
+    @property
+    def identified(self) -> bool:
+        """False for a parameter the log does not constrain (infinite 1-sigma): its value is
+        then its start value, not the search's end."""
+        return math.isfinite(self.sigma)
 
     @property
     def relative_sigma(self) -> float:
         return self.sigma / abs(self.value)
+
+
+def bound_hit(z: float, low: float, high: float, active: int = 0) -> str:
+    """"lower", "upper" or "": a log-value ``z`` on scipy's active bound or within
+    :data:`BOUND_PROXIMITY` of the box's log-width ``high - low`` of a bound."""
+    near = BOUND_PROXIMITY * (high - low)
+    if active < 0 or z - low <= near:
+        return "lower"
+    if active > 0 or high - z <= near:
+        return "upper"
+    return ""
 
 
 @dataclass(frozen=True, slots=True)
@@ -413,6 +473,7 @@ class LogFitResult:
     reduced_chi2: float
     status: str
     engine: str
+    outer_phase_s: float = 0.0
 
     @property
     def poor_channels(self) -> tuple[ChannelFit, ...]:
@@ -426,10 +487,19 @@ class LogFitResult:
     def values(self) -> dict[str, float]:
         return {e.name: e.value for e in self.estimates}
 
+    @property
+    def not_identified(self) -> tuple[Estimate, ...]:
+        return tuple(e for e in self.estimates if not e.identified)
 
-def _model_at_log(run: SlewingRun, log: MeasuredLog) -> list[np.ndarray]:
-    """Each channel's model series at the log's times (linear between the inner ticks)."""
-    t = log.elapsed_s
+    @property
+    def at_bounds(self) -> tuple[Estimate, ...]:
+        return tuple(e for e in self.estimates if e.identified and e.at_bound)
+
+
+def _model_at_log(run: SlewingRun, log: MeasuredLog, lead_s: float) -> list[np.ndarray]:
+    """Each channel's model series at the log's times (linear between the inner ticks; the
+    model's time is the log's plus ``lead_s``, :func:`outer_lead_s`)."""
+    t = log.elapsed_s + lead_s
     out = []
     for ch in log.channels:
         assert ch.quantity.series is not None
@@ -470,15 +540,28 @@ def fit_log(
     max_evaluations: int = 300,
     noise: Mapping[str, float] | None = None,
     progress: Callable[[int, float], None] | None = None,
+    outer_phase_s: float = 0.0,
 ) -> LogFitResult:
     """Fit ``unknowns`` (start: their values in ``p``) to ``log`` run as ``scenario``
     (:func:`log_scenario`). ``max_evaluations`` bounds the model runs, the Jacobian's
-    included; ``noise`` {column: sigma in its unit} replaces the estimated noise of those
+    included (at least one point and its Jacobian: len(unknowns) + 1; the final run of the
+    fitted set is not counted). A parameter the log does not identify (infinite 1-sigma) is
+    kept at its start value in the result's set, whose run gives the residuals; ``noise``
+    {column: sigma in its unit} replaces the estimated noise of those
     channels (a log filtered before logging: :func:`channel_scale`); ``progress(evaluations,
-    cost)`` after each valid one."""
+    cost)`` after each valid one; ``outer_phase_s`` the time of the first outer tick after the
+    log's first row (:func:`outer_lead_s`; the one given to :func:`log_scenario`)."""
     check_step_size(scenario)
+    lead = outer_lead_s(outer_phase_s, scenario.clock.outer_period_s)
+    if scenario.duration_s < float(log.elapsed_s[-1]) + lead - 1e-9:
+        raise InputError(f"the scenario's {scenario.duration_s:g} s do not cover the log and "
+                         f"the {lead:g} s before it: give log_scenario the same outer phase")
+    if max_evaluations < len(unknowns) + 1:
+        raise InputError(f"max evaluations {max_evaluations} is below the {len(unknowns) + 1} "
+                         f"model runs of one point and its Jacobian with {len(unknowns)} "
+                         "unknowns")
     healthy_count(p, scenario.healthy_motors)  # refused now, not as every trial's error
-    setpoint = HeldSetpoint(log.elapsed_s, log.setpoint.values)
+    setpoint = HeldSetpoint(log.elapsed_s + lead, log.setpoint.values)
     given = dict(noise or {})
     unknown = sorted(set(given) - {ch.column for ch in log.channels})
     if unknown:
@@ -497,7 +580,7 @@ def fit_log(
         return simulate(q, scenario, setpoint, engine=engine)
 
     def residual_vector(q: SlewingParams) -> np.ndarray:
-        model_si = _model_at_log(model(q), log)
+        model_si = _model_at_log(model(q), log, lead)
         return np.concatenate([(m - ch.values) / s[0] for m, ch, s in
                                zip(model_si, log.channels, scales, strict=True)])
 
@@ -520,30 +603,32 @@ def fit_log(
                         diff_step=DIFF_STEP, max_nfev=max(1, max_evaluations // (n + 1)))
     if not math.isfinite(best[0]):
         raise search.no_finite_cost()
-    q = search.params_at(opt.x)
+    sig = _sigmas(np.asarray(opt.jac, dtype=float), np.asarray(opt.fun, dtype=float))
+    estimates = []
+    for k, u in enumerate(search.unknowns):
+        searched = float(np.exp(opt.x[k]))
+        start = float(getattr(getattr(p, u.section), u.field))
+        value = searched if math.isfinite(sig[k]) else start  # not identified: not fitted
+        estimates.append(Estimate(
+            name=unknown_name(u), unit=_unit_of(p, u), start=start, value=value,
+            sigma=value * float(sig[k]), low=u.low, high=u.high,
+            at_bound=bound_hit(float(opt.x[k]), float(search.low[k]), float(search.high[k]),
+                               int(opt.active_mask[k])), searched=searched))
+    q = with_values(p, search.unknowns, [e.value for e in estimates])
     try:
         run = model(q)
     except AzimuthsimError as exc:
         raise DivergenceError(f"the fit ended on an invalid set ({exc}): start from another "
                               "point; nothing written") from None
-    residual = np.asarray(opt.fun, dtype=float)
-    sig = _sigmas(np.asarray(opt.jac, dtype=float), residual)
-    estimates = []
-    for k, u in enumerate(search.unknowns):
-        value = float(np.exp(opt.x[k]))
-        estimates.append(Estimate(
-            name=unknown_name(u), unit=_unit_of(p, u),
-            start=float(getattr(getattr(p, u.section), u.field)), value=value,
-            sigma=value * float(sig[k]), low=u.low, high=u.high,
-            at_bound={-1: "lower", 1: "upper"}.get(int(opt.active_mask[k]), "")))
     fits = tuple(ChannelFit(ch, m, *s) for ch, m, s in
-                 zip(log.channels, _model_at_log(run, log), scales, strict=True))
+                 zip(log.channels, _model_at_log(run, log, lead), scales, strict=True))
+    residual = np.concatenate([c.residual_si / c.scale_si for c in fits])
     dof = max(residual.size - n, 1)
     return LogFitResult(params=q, start=p, log=log, scenario=scenario,
                         estimates=tuple(estimates), channels=fits, run=run,
                         evaluations=search.evaluations,
                         reduced_chi2=float(residual @ residual) / dof,
-                        status=str(opt.message), engine=engine)
+                        status=str(opt.message), engine=engine, outer_phase_s=outer_phase_s)
 
 
 SYNTHETIC_COLUMNS = ("time_s", "setpoint_deg", "azimuth_deg", "pressure_MPa", "flow_L_per_s",

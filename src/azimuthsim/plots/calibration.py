@@ -20,7 +20,7 @@ def log_fit_figure(result: LogFitResult, title: str, fmt: str = "png") -> bytes:
     for row, fit in enumerate(result.channels):
         ch = fit.channel
         left, right = axes[row]
-        label = f"{ch.quantity.label} [{ch.unit}]"
+        label = f"{ch.quantity.label} [{ch.unit_label}]"
         left.plot(t, ch.to_log_unit(ch.values), color="0.55", lw=0.8, label="measured")
         left.plot(t, ch.to_log_unit(fit.model_si), color="tab:blue", lw=1.2, label="model (fit)")
         if row == 0:
@@ -35,9 +35,9 @@ def log_fit_figure(result: LogFitResult, title: str, fmt: str = "png") -> bytes:
         right.axhspan(-scale, scale, color="tab:green", alpha=0.18, lw=0,
                       label="\N{PLUS-MINUS SIGN}1 scale")
         right.plot(t, ch.to_log_unit(fit.residual_si), color="tab:red", lw=0.7)
-        right.set_ylabel(f"residual [{ch.unit}]")
-        right.set_title(f"{ch.column}: RMS {float(ch.to_log_unit(fit.rms_si)):.3g} {ch.unit}, "
-                        f"normalised {fit.nrms:.2f}", fontsize="small")
+        right.set_ylabel(f"residual [{ch.unit_label}]")
+        right.set_title(f"{ch.column}: RMS {float(ch.to_log_unit(fit.rms_si)):.3g} "
+                        f"{ch.unit_label}, normalised {fit.nrms:.2f}", fontsize="small")
         right.legend(loc="upper right", fontsize="x-small")
         right.grid(True, alpha=0.3)
     for ax in axes[-1]:

@@ -49,23 +49,53 @@ def log_fit_files(out_toml: Path, report_dir: Path | None = None,
                        folder / f"{stem}_residuals.csv")
 
 
+NOT_IDENTIFIED = "not identified by this log: kept at start value"
+
+
+def _caveats(result: LogFitResult) -> str:
+    """The parameters the verdict must name: not identified (kept at their start value) and
+    pressed against a bound."""
+    parts = []
+    if result.not_identified:
+        parts.append(f"{', '.join(e.name for e in result.not_identified)} {NOT_IDENTIFIED}")
+    if result.at_bounds:
+        parts.append(", ".join(f"{e.name} at its {e.at_bound} bound" for e in result.at_bounds)
+                     + " (its 1-sigma means little)")
+    return "".join(f"; {p}" for p in parts)
+
+
 def verdict_line(result: LogFitResult) -> str:
-    """One line: a good fit, or a poor one naming the channels past :data:`POOR_FIT_NRMS`."""
+    """One line: a good fit, or a poor one naming the channels past :data:`POOR_FIT_NRMS`;
+    either naming the parameters not identified or at a bound."""
     worst = max(result.channels, key=lambda c: c.nrms)
     if not result.poor:
         return (f"good fit: every channel's normalised RMS residual is within "
-                f"{POOR_FIT_NRMS:g} (largest {worst.nrms:.3g}, {worst.channel.column})")
+                f"{POOR_FIT_NRMS:g} (largest {worst.nrms:.3g}, {worst.channel.column})"
+                + _caveats(result))
     bad = ", ".join(f"{c.channel.column} {c.nrms:.3g}" for c in result.poor_channels)
     return (f"POOR FIT: normalised RMS residual above {POOR_FIT_NRMS:g} ({bad}): the model "
             "does not explain the log to within its noise (check the model's structure, the "
-            "unknowns freed, the load, the healthy motors, the periods)")
+            "unknowns freed, the load, the healthy motors, the periods, and that the log's "
+            "first row is an outer-loop tick: docs/calibration.md)" + _caveats(result))
+
+
+def fitted_name(result: LogFitResult, data: str) -> str:
+    """``<start set>-fit-<log stem>``: the fitted machine is not the set it started from."""
+    return f"{result.start.name}-fit-{Path(data).stem}"
 
 
 def fitted_params(result: LogFitResult, data: str) -> SlewingParams:
-    """The fitted set, its description saying what it was fitted to."""
-    names = ", ".join(e.name for e in result.estimates)
-    return dataclasses.replace(result.params, description=f"{result.start.description}; "
-                               f"{names} fitted to the log {data} (azimuthsim calibrate --data)")
+    """The fitted set (:func:`fitted_name`), its description saying what was fitted to what
+    and what was kept (validated by SlewingParams, as every set)."""
+    fitted = [e.name for e in result.estimates if e.identified]
+    kept = [e.name for e in result.not_identified]
+    what = (f"{', '.join(fitted)} fitted to the log {data}" if fitted
+            else f"nothing fitted to the log {data}")
+    if kept:
+        what += f"; {', '.join(kept)} {NOT_IDENTIFIED}"
+    return dataclasses.replace(result.params, name=fitted_name(result, data),
+                               description=f"{result.start.description}; {what} "
+                               f"(azimuthsim calibrate --data, from {result.start.name})")
 
 
 def _sigma_text(sigma: float, value: float) -> tuple[str, str]:
@@ -88,14 +118,16 @@ def fit_report_markdown(result: LogFitResult, data: str, files: LogFitFiles) -> 
         f"{log.setpoint.column}"
         + (f"; ignored columns: {', '.join(log.ignored)}" if log.ignored else ""),
         f"- model: {result.start.name} from rest at the log's first azimuth, inner period "
-        f"{s.inner_period_s:g} s, outer period {s.outer_period_s:g} s, "
+        f"{s.inner_period_s:g} s, outer period {s.outer_period_s:g} s (first outer tick "
+        f"{result.outer_phase_s:g} s after the log's first row), "
         f"{'with' if s.optimize else 'without'} the direction optimizer, load torque "
         f"{s.load_torque_Nm:g} N*m, healthy motors "
         f"{'all' if s.healthy_motors is None else s.healthy_motors}, engine {result.engine}",
         f"- fit: least squares in log space (scipy trf), {result.evaluations} model runs; "
         f"{result.status.rstrip('.')}; reduced chi-square {result.reduced_chi2:.4g}",
-        f"- fitted set: `{files.params_toml}`; residual plot: `{files.residuals_figure}`; "
-        f"residual table: `{files.residuals_csv}`",
+        f"- fitted set: `{files.params_toml}` (named {fitted_name(result, data)}); residual "
+        f"plot: `{files.residuals_figure}`; residual table: `{files.residuals_csv}` (model - "
+        "measured at the log's times, the log's units; this report is its provenance)",
         "",
         "## Parameters",
         "",
@@ -105,14 +137,18 @@ def fit_report_markdown(result: LogFitResult, data: str, files: LogFitFiles) -> 
         sigma, rel = _sigma_text(e.sigma, e.value)
         bound = {"lower": f"at lower bound {e.low:g}", "upper": f"at upper bound {e.high:g}"
                  }.get(e.at_bound, "no")
-        rows.append([e.name, e.unit, f"{e.start:.6g}", f"{e.value:.6g}", sigma, rel,
+        fit = (f"{e.value:.6g}" if e.identified else
+               f"{e.value:.6g} ({NOT_IDENTIFIED}; the search ended at {e.searched:.6g})")
+        rows.append([e.name, e.unit, f"{e.start:.6g}", fit, sigma, rel,
                      f"{e.low:g} .. {e.high:g}", bound])
     lines.append(io.markdown_table(["parameter", "unit", "start", "fit", "1-sigma", "1-sigma %",
                                     "bounds", "bound hit"], rows))
     lines += [
         "1-sigma: the diagonal of s^2 (J^T J)^-1, J the Jacobian of the normalised residuals "
         f"in log space (finite differences, step {DIFF_STEP:g}) and s^2 the reduced "
-        "chi-square; it assumes independent noise and a model that is smooth in the parameter "
+        "chi-square; a parameter with an infinite 1-sigma is not identified by this log and "
+        "is kept at its start value in the fitted set. It assumes independent noise and a "
+        "model that is smooth in the parameter "
         "(a parameter at a bound or a correlated residual makes it optimistic).",
         "",
         "## Residuals by channel",
@@ -123,7 +159,7 @@ def fit_report_markdown(result: LogFitResult, data: str, files: LogFitFiles) -> 
         ch = c.channel
         noise = f"{float(ch.to_log_unit(c.noise_si)):.4g}" + (" (given)" if c.noise_given
                                                                 else "")
-        rows.append([ch.column, ch.unit, noise,
+        rows.append([ch.column, ch.unit_label, noise,
                      float(ch.to_log_unit(c.scale_si)), float(ch.to_log_unit(c.rms_si)),
                      float(ch.to_log_unit(c.max_si)), c.nrms,
                      "POOR" if c.nrms > POOR_FIT_NRMS else "ok"])
@@ -175,8 +211,12 @@ def summary_text(result: LogFitResult, files: LogFitFiles) -> str:
              f"{files.residuals_csv} after {result.evaluations} model runs",
              f"  {verdict_line(result)}"]
     for e in result.estimates:
+        unit = "" if e.unit == "-" else f" {e.unit}"
+        if not e.identified:
+            lines.append(f"  {e.name} = {e.value:.6g}{unit}: {NOT_IDENTIFIED} (the search "
+                         f"ended at {e.searched:.6g})")
+            continue
         sigma, rel = _sigma_text(e.sigma, e.value)
         bound = f" (at {e.at_bound} bound)" if e.at_bound else ""
-        unit = "" if e.unit == "-" else f" {e.unit}"
         lines.append(f"  {e.name} = {e.value:.6g} +- {sigma}{unit} ({rel}){bound}")
     return "\n".join(lines)
