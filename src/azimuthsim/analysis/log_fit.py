@@ -613,7 +613,8 @@ def fit_log(
             name=unknown_name(u), unit=_unit_of(p, u), start=start, value=value,
             sigma=value * float(sig[k]), low=u.low, high=u.high,
             at_bound=bound_hit(float(opt.x[k]), float(search.low[k]), float(search.high[k]),
-                               int(opt.active_mask[k])), searched=searched))
+                               int(opt.active_mask[k])) if value == searched else "",
+            searched=searched))
     q = with_values(p, search.unknowns, [e.value for e in estimates])
     try:
         run = model(q)

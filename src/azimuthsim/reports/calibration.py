@@ -60,7 +60,7 @@ def _caveats(result: LogFitResult) -> str:
         parts.append(f"{', '.join(e.name for e in result.not_identified)} {NOT_IDENTIFIED}")
     if result.at_bounds:
         parts.append(", ".join(f"{e.name} at its {e.at_bound} bound" for e in result.at_bounds)
-                     + " (its 1-sigma means little)")
+                     + " (a 1-sigma at a bound means little)")
     return "".join(f"; {p}" for p in parts)
 
 
