@@ -119,7 +119,13 @@ def check_output_file(path: Path) -> None:
         existing = existing.parent
     if existing.exists() and not existing.is_dir():
         raise OutputError(f"cannot write {path}: {existing} is not a directory")
-    check_writable_dir(existing)
+    try:
+        check_writable_dir(existing)
+    except OutputError as exc:
+        if existing == parent:
+            raise
+        # the folder to create is the one the user named: say so, and where it fails
+        raise OutputError(f"cannot create {parent} for {path.name}: {exc}") from None
 
 
 def _check_name_length(path: Path) -> None:
