@@ -5,6 +5,7 @@ that do not parse, are not finite, lie out of range or name files that cannot be
     python scripts/audit_bad_inputs.py [--jobs 2] [--out audit.md]
 
 Each case runs the installed ``azimuthsim`` in a subprocess in an empty folder, off a terminal.
+A bare command or group prints its help on stdout and exits 2 (as click's convention).
 A case **fails** when it ends in a traceback (or exit 1), prints click's usage box, is refused
 with more than one stderr line (the compile notice aside), leaves a file behind after a
 refusal, prints a NaN, or runs past its time limit. Cases that run (exit 0) are listed for a
@@ -149,6 +150,8 @@ def run_case(label: str, args: list[str], timeout_s: float) -> Outcome:
             return Outcome(label, 0, "FAIL nan output" if bad else "ran", first)
         if r.returncode == 2 and len(lines) == 1 and not left:
             return Outcome(label, 2, "refused", first)
+        if r.returncode == 2 and not lines and "--help" in r.stdout and not left:
+            return Outcome(label, 2, "help", "")  # a bare command or group: its help, exit 2
         why = f"{len(lines)} stderr lines" if len(lines) != 1 else f"left {left}"
         return Outcome(label, r.returncode, f"FAIL refusal ({why})", first)
 

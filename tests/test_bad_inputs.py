@@ -121,6 +121,18 @@ CASES: list[tuple[str, list[str], str]] = [
                             "tcp://127.0.0.1:9", "--connect-timeout-s", "1"], "cannot connect"),
     # refuse, never clamp
     ("target 1e308 deg", ["step", "--target-deg", "1e308", "--out", "a.csv"], "--target-deg"),
+    # the re-run of the audit (scripts/audit_bad_inputs.py, 2026-12-18) found these four
+    ("duration beyond the tick counter", ["step", "--target-deg", "10", "--duration-s", "1e308",
+                                          "--out", "a.csv"], "64-bit nanosecond"),
+    ("period beyond the tick counter", ["step", "--target-deg", "10", "--inner-period-s",
+                                        "1e308", "--out", "a.csv"], "64-bit nanosecond"),
+    ("dp duration beyond the tick counter", ["dp", "--scenario", "station-keeping",
+                                             "--duration-s", "1e308", "--out", "d"],
+     "64-bit nanosecond"),
+    ("absurd load torque", ["step", "--target-deg", "10", "--load-torque-Nm", "1e308",
+                            "--out", "a.csv"], "load torque"),
+    ("absurd worker count", ["sweep", "--spec", "monte-carlo", "--out", "s", "--workers",
+                             "99999"], "--workers"),
     ("initial 1e300 deg", ["step", "--target-deg", "1", "--initial-deg", "1e300", "--out",
                            "a.csv"], "--initial-deg"),
     ("target nan", ["step", "--target-deg", "nan", "--out", "a.csv"], "--target-deg"),

@@ -17,6 +17,10 @@ from azimuthsim.errors import TimingError
 
 NS_PER_S = 1_000_000_000
 
+MAX_SECONDS = 9.2e9
+"""The longest period or duration: the tick counter is a signed 64-bit count of nanoseconds
+(2^63 ns = 9.22e9 s, some 292 years)."""
+
 
 def seconds_to_ns(period_s: float, *, name: str) -> int:
     """Convert a period in seconds to integer nanoseconds, rejecting non-finite or non-positive.
@@ -27,6 +31,9 @@ def seconds_to_ns(period_s: float, *, name: str) -> int:
         raise TimingError(f"{name} must be a number of seconds, got {period_s!r}")
     if not math.isfinite(period_s) or period_s <= 0.0:
         raise TimingError(f"{name} must be a finite positive number of seconds, got {period_s!r}")
+    if period_s > MAX_SECONDS:
+        raise TimingError(f"{name} = {period_s!r} s is out of range: allowed 0 < x <= "
+                          f"{MAX_SECONDS:g} s (the 64-bit nanosecond tick counter)")
     ns = round(period_s * NS_PER_S)
     if ns <= 0 or abs(ns - period_s * NS_PER_S) > max(1e-3, 1e-12 * period_s * NS_PER_S):
         raise TimingError(f"{name} = {period_s!r} s is not a whole number of nanoseconds")

@@ -40,6 +40,12 @@ Advance = Callable[[PlantState, float, float, float, float, float], PlantState]
 MAX_COMMAND_DELAY = 10
 
 
+MAX_LOAD_TORQUE_NM = 1e6
+"""The largest |load torque| at the motor shaft a step accepts: some 4000 times what six motors
+hold at the relief pressure (slewing_system.holding_torque_Nm, 252 N*m for fs3510-paper). A
+larger one back-drives the thruster into a divergence within a tick; it is refused instead."""
+
+
 @dataclass(frozen=True, kw_only=True, slots=True)
 class StepScenario:
     """A setpoint step of one thruster: from ``initial_azimuth_rad`` to ``target_rad`` at t=0."""
@@ -69,6 +75,10 @@ class StepScenario:
         finite_number(self.target_rad, "target azimuth")
         finite_number(self.initial_azimuth_rad, "initial azimuth")
         finite_number(self.load_torque_Nm, "load torque")
+        if abs(self.load_torque_Nm) > MAX_LOAD_TORQUE_NM:
+            raise InputError(f"load torque {self.load_torque_Nm!r} N*m is out of range: allowed "
+                             f"|x| <= {MAX_LOAD_TORQUE_NM:g} N*m (at the motor shaft, where the "
+                             "motors hold a few hundred N*m)")
         self.clock.ticks_for(self.duration_s)  # validates duration against the inner period
 
     @property
@@ -252,7 +262,8 @@ def _drive(p: SlewingParams, s: StepScenario, setpoint: Setpoint | float,
     c = plant_constants(p)
     kw = {"setpoint_rad": sp, "cfg": cfg, "c": c, "x": x, "command": np.full(4, np.nan),
           "out": out}
-    stop = loop(**kw) if advance is None else loop(**kw, advance=advance)
+    with np.errstate(over="ignore", invalid="ignore"):  # a divergence is diagnosed below
+        stop = loop(**kw) if advance is None else loop(**kw, advance=advance)
     if stop != n_ticks:
         raise DivergenceError(diagnose(p, PlantState(*(float(v) for v in x)),
                                        clock.time_s(stop + 1), clock.inner_period_s))

@@ -211,6 +211,7 @@ def run_options(sc: DPScenario, thrusters: str, allocator: str, engine: str,
     duration = sc.duration_s if duration_s is None else duration_s
     if not (isinstance(duration, int | float) and math.isfinite(duration) and duration > 0):
         raise InputError(f"duration must be a finite positive number of seconds, got {duration!r}")
+    sc.clock.ticks_for(float(duration))  # a whole number of ticks, within the tick counter
     rng_seed = sc.seed if seed is None else seed
     if isinstance(rng_seed, bool) or not isinstance(rng_seed, int) or rng_seed < 0:
         raise InputError(f"seed must be a non-negative integer, got {rng_seed!r}")

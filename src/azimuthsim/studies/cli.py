@@ -30,7 +30,8 @@ def register(app: typer.Typer) -> None:
             "--scheduler", help="Existing Dask scheduler, tcp://HOST:PORT (default: start a "
             "LocalCluster).")] = None,
         workers: Annotated[int | None, typer.Option(
-            "--workers", min=1, help="Workers of the LocalCluster (default: one per core).")
+            "--workers", min=1, max=1024,
+            help="Workers of the LocalCluster, 1..1024 (default: one per core).")
         ] = None,
         retry_failed: Annotated[bool, typer.Option(
             "--retry-failed", help="Compute again the cases recorded as failed.")] = False,
