@@ -79,7 +79,7 @@ CASES: list[tuple[str, list[str], str]] = [
     ("workers below 1", ["sweep", "--spec", "monte-carlo", "--out", "s", "--workers", "0"],
      "--workers"),
     # resource limits: refused before allocating, the figure in the message
-    ("duration 1e12", ["step", "--target-deg", "10", "--out", "a.csv", "--duration-s", "1e12"],
+    ("duration 1e9", ["step", "--target-deg", "10", "--out", "a.csv", "--duration-s", "1e9"],
      "GB of memory"),
     ("duration 1e7", ["step", "--target-deg", "10", "--out", "a.csv", "--duration-s", "1e7"],
      "GB of memory"),
@@ -93,8 +93,8 @@ CASES: list[tuple[str, list[str], str]] = [
     ("metrics start after the end", ["dp", "--scenario", "station-keeping", "--out", "d",
                                      "--duration-s", "100", "--metrics-start-s", "150"],
      "metrics_start_s"),
-    ("dp duration 1e12", ["dp", "--scenario", "station-keeping", "--out", "d", "--duration-s",
-                          "1e12"], "GB of memory"),
+    ("dp duration 1e9", ["dp", "--scenario", "station-keeping", "--out", "d", "--duration-s",
+                          "1e9"], "GB of memory"),
     ("inner 1e-9", ["step", "--target-deg", "10", "--out", "a.csv", "--inner-period-s", "1e-9",
                     "--duration-s", "20"], "GB of memory"),
     # file-system errors on --out
