@@ -61,11 +61,11 @@ def test_plain_progress_is_silent_for_work_shorter_than_the_interval(
 
 def test_progress_bar_off_a_terminal_is_the_plain_one(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("AZIMUTHSIM_PROGRESS_INTERVAL_S", "2.5")
-    prog = cli_common.progress_bar(1, "dp", engine="python")  # pytest's stderr is no tty
+    prog = cli_common.progress_bar("dp", engine="python")  # pytest's stderr is no tty
     assert isinstance(prog, cli_common.PlainProgress)
     assert prog.interval_s == 2.5
     monkeypatch.setenv("AZIMUTHSIM_PROGRESS_INTERVAL_S", "soon")
-    assert cli_common.progress_bar(1, "dp", engine="python").interval_s == (
+    assert cli_common.progress_bar("dp", engine="python").interval_s == (
         cli_common.PLAIN_PROGRESS_INTERVAL_S)
 
 

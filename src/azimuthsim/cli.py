@@ -195,7 +195,7 @@ def paper(
     p = load_params(params)
     with io.staged_folder(out, {"command": "paper", "params": p.name,
                                 "version": __version__}) as stage, \
-            progress_bar(11, "paper scenarios", engine="python") as prog:
+            progress_bar("paper scenarios", engine="python") as prog:
         task = prog.add_task("", total=11)
         result = paper_report(p, stage, progress=lambda key: prog.update(task, advance=1,
                                                                           description=key),
@@ -237,7 +237,7 @@ def constraints(
     from azimuthsim.reports.paper import constraints_outputs
 
     p = load_params(params)
-    with progress_bar(len(DEFAULT_TURNS_DEG), "turns", engine="python") as prog:
+    with progress_bar("turns", engine="python") as prog:
         task = prog.add_task("", total=len(DEFAULT_TURNS_DEG))
         c = slew_constraints(
             p, healthy_motors=healthy_motors, load_torque_Nm=load_torque_Nm,
@@ -373,7 +373,7 @@ def calibrate(
     from azimuthsim.params import load_params, params_to_toml
 
     p = load_params(params)
-    with progress_bar(max_evaluations, "calibration", engine="python") as prog:
+    with progress_bar("calibration", engine="python") as prog:
         task = prog.add_task("", total=max_evaluations)
         res = fit(p, DEFAULT_UNKNOWNS, max_evaluations=max_evaluations,
                   progress=lambda n, c: prog.update(task, completed=n,
@@ -395,7 +395,7 @@ def _calibrate_to_log(params: str, out: Path, max_evaluations: int, data: Path,
     from azimuthsim import io
     from azimuthsim.analysis.calibration import default_unknowns, unknowns_named
     from azimuthsim.analysis.log_fit import fit_log, log_scenario, parse_noise, read_log
-    from azimuthsim.cosim.scheduler import ENGINES
+    from azimuthsim.cosim.scheduler import check_engine
     from azimuthsim.params import load_params
     from azimuthsim.reports.calibration import log_fit_files, summary_text, write_log_fit
 
@@ -403,9 +403,7 @@ def _calibrate_to_log(params: str, out: Path, max_evaluations: int, data: Path,
                     ("--inner-period-s", inner_period_s), ("--outer-phase-s", outer_phase_s)):
         if v is not None:
             finite(name, v)
-    engine = engine or "compiled"
-    if engine not in ENGINES:
-        fail(f"--engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+    engine = check_engine(engine or "compiled")
     if report is not None and report.exists() and not report.is_dir():
         fail(f"--report {report} exists and is not a directory")
     files = log_fit_files(out, report, fmt)
@@ -423,7 +421,7 @@ def _calibrate_to_log(params: str, out: Path, max_evaluations: int, data: Path,
         outer_period_s=1.0 if outer_period_s is None else outer_period_s,
         optimize=not no_optimize, load_torque_Nm=load_torque_Nm or 0.0,
         healthy_motors=healthy_motors, outer_phase_s=outer_phase_s or 0.0)
-    with progress_bar(max_evaluations, "calibration", engine=engine) as prog:
+    with progress_bar("calibration", engine=engine) as prog:
         task = prog.add_task("", total=max_evaluations)
         res = fit_log(p, log, scenario, fit_names, engine=engine,
                       max_evaluations=max_evaluations, noise=sigmas,
@@ -533,7 +531,7 @@ def dp(
     # the staged folder is made (and --out's parent checked) before the simulation: the series
     # is written into it as the run goes
     with io.staged_folder(out, {"command": "dp", **meta}) as stage, \
-            progress_bar(1, "dp", engine=engine) as prog:
+            progress_bar("dp", engine=engine) as prog:
         task = prog.add_task("", total=total)
         files, m = stream_run(sc, stage, thrusters=thrusters, allocator=allocator,
                               duration_s=total, seed=rng_seed, engine=engine,
@@ -580,7 +578,7 @@ def dp_compare(
     total = duration * len(COMPARE_CONFIGS)
     done: dict[str, float] = {}
     with io.staged_folder(out, {"command": "dp-compare", **meta}) as stage:
-        with progress_bar(1, "dp-compare") as prog:
+        with progress_bar("dp-compare") as prog:
             task = prog.add_task("", total=total)
 
             def tick(label: str, t: float) -> None:
@@ -613,7 +611,7 @@ def warmup() -> None:
 
     start = time.monotonic()  # the CLI's wall clock (the simulations never read it)
     before = jit.uncached_kernels()
-    with progress_bar(3, "warmup") as prog:
+    with progress_bar("warmup") as prog:
         task = prog.add_task("", total=3)
         simulate_step(load_params("fs3510-paper"),
                       StepScenario(target_rad=math.radians(90.0), duration_s=2.0),

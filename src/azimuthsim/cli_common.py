@@ -15,7 +15,7 @@ import typer
 from typer.core import TyperGroup
 
 from azimuthsim.errors import AzimuthsimError, finite_number
-from azimuthsim.io import FIGURE_FORMATS
+from azimuthsim.io import FIGURE_FORMATS, check_figure_format
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -34,11 +34,12 @@ LoadTorqueOpt = Annotated[
 
 
 def _figure_format(value: str) -> str:
-    """--format: one of io.FIGURE_FORMATS (a click parse error otherwise: one line, exit 2)."""
-    if value not in FIGURE_FORMATS:
-        raise typer.BadParameter(f"{value!r} is not one of {', '.join(FIGURE_FORMATS)}",
-                                 param_hint="--format")
-    return value
+    """--format: io.check_figure_format, its refusal as a click parse error (one line, exit 2:
+    a callback runs before the command's user_errors)."""
+    try:
+        return check_figure_format(value)
+    except AzimuthsimError as exc:
+        raise typer.BadParameter(str(exc), param_hint="--format") from None
 
 
 FormatOpt = Annotated[
@@ -307,11 +308,11 @@ def compile_notice() -> None:
                    "from the cache (`azimuthsim warmup` compiles them ahead)", err=True)
 
 
-def progress_bar(total: int, label: str, fields_text: str = "", engine: str = "compiled") -> Any:
+def progress_bar(label: str, fields_text: str = "", engine: str = "compiled") -> Any:
     """The progress display of long work: rich's bar on a terminal, :class:`PlainProgress`
     lines elsewhere. ``fields_text`` formats the task's extra fields (``{done}``...). With the
-    compiled engine, says first when kernels are about to be compiled (:func:`compile_notice`)."""
-    del total
+    compiled engine, says first when kernels are about to be compiled (:func:`compile_notice`).
+    The work's total is the task's (``add_task(total=...)``)."""
     if engine == "compiled":
         compile_notice()
     if not sys.stderr.isatty():

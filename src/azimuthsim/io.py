@@ -32,6 +32,14 @@ FIGURE_FORMATS = ("png", "svg", "pdf")
 """The figure file formats every drawing command writes (``--format``; plots.common)."""
 
 
+def check_figure_format(fmt: str) -> str:
+    """``fmt`` if it is one of :data:`FIGURE_FORMATS`, else an InputError naming them: the one
+    check behind ``--format`` (cli_common) and every figure writer (plots.common)."""
+    if fmt not in FIGURE_FORMATS:
+        raise InputError(f"figure format {fmt!r} is not one of {', '.join(FIGURE_FORMATS)}")
+    return fmt
+
+
 def _temp_stem(path: Path) -> str:
     """``.azs-<12 hex digits of the name's sha256>``: the prefix of ``path``'s temporaries."""
     return TEMP_PREFIX + hashlib.sha256(path.name.encode("utf-8", "surrogateescape")).hexdigest()[

@@ -39,6 +39,10 @@ class Unknown:
     low: float
     high: float
 
+    def value_in(self, p: SlewingParams) -> float:
+        """The unknown's value in the set ``p`` (SI)."""
+        return float(getattr(getattr(p, self.section), self.field))
+
 
 PAPER_UNKNOWNS: tuple[Unknown, ...] = (
     Unknown("pump", "swash_limit_rad", 0.005, 0.5),
@@ -194,7 +198,7 @@ class LogSpaceSearch:
         self.residual_fn = residual_fn
         self.low = np.log([u.low for u in self.unknowns])
         self.high = np.log([u.high for u in self.unknowns])
-        self.start = np.clip(np.log([float(getattr(getattr(p, u.section), u.field))
+        self.start = np.clip(np.log([u.value_in(p)
                                      for u in self.unknowns]), self.low, self.high)
         self.evaluations = 0
         self.first_error: list[str] = []

@@ -607,7 +607,7 @@ def fit_log(
     estimates = []
     for k, u in enumerate(search.unknowns):
         searched = float(np.exp(opt.x[k]))
-        start = float(getattr(getattr(p, u.section), u.field))
+        start = u.value_in(p)
         value = searched if math.isfinite(sig[k]) else start  # not identified: not fitted
         estimates.append(Estimate(
             name=unknown_name(u), unit=_unit_of(p, u), start=start, value=value,

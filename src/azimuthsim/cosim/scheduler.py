@@ -166,11 +166,27 @@ def simulate_step(p: SlewingParams, s: StepScenario, *, engine: str = "python") 
     (:func:`check_step_size`).
     """
     check_step_size(s)
-    if engine == "python":
-        return _drive(p, s, float(s.target_rad), step_loop, None)
-    if engine == "compiled":
-        return _simulate_step_compiled(p, s)
-    raise InputError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+    return _drive(p, s, float(s.target_rad), _loop_of(engine), None)
+
+
+def check_engine(engine: str) -> str:
+    """``engine`` if it is one of :data:`ENGINES`, else an InputError naming them."""
+    if engine not in ENGINES:
+        raise InputError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+    return engine
+
+
+def _loop_of(engine: str, advance: Advance | None = None) -> Callable[..., int]:
+    """The step loop an engine runs: slewing.kernels.step_loop as Python, or numba's
+    compilation of it (compiled on first use; it takes no ``advance``)."""
+    if check_engine(engine) == "python":
+        return step_loop
+    if advance is not None:
+        raise InputError("engine 'compiled' runs the set's own integrator: an advance runs "
+                         "with engine 'python' only")
+    from azimuthsim.slewing.kernels import step_loop_compiled  # compiles on first use
+
+    return step_loop_compiled
 
 
 def step_loop_config(
@@ -190,12 +206,6 @@ def step_loop_config(
         ratio=clock.ratio, n_ticks=n_ticks, speed_bound_rad_per_s=speed_bound(p, healthy_motors),
         command_delay_periods=command_delay_periods, first_tick=first_tick,
         outer_updates=outer_updates, record=record)
-
-
-def _simulate_step_compiled(p: SlewingParams, s: StepScenario) -> SlewingRun:
-    from azimuthsim.slewing.kernels import step_loop_compiled  # compiles on first use
-
-    return _drive(p, s, float(s.target_rad), step_loop_compiled, None)
 
 
 def _run_from_columns(
@@ -233,14 +243,7 @@ def simulate(p: SlewingParams, s: StepScenario, setpoint: Setpoint,
     (analysis.reference) passes its own, so the reference, too, runs this one loop (an
     ``advance`` runs as Python only).
     """
-    if engine == "compiled" and advance is None:
-        from azimuthsim.slewing.kernels import step_loop_compiled  # compiles on first use
-
-        return _drive(p, s, setpoint, step_loop_compiled, None)
-    if engine != "python":
-        raise InputError(f"engine must be one of {', '.join(ENGINES)} (an advance runs as "
-                         f"python only), got {engine!r}")
-    return _drive(p, s, setpoint, step_loop, advance)
+    return _drive(p, s, setpoint, _loop_of(engine, advance), advance)
 
 
 def _drive(p: SlewingParams, s: StepScenario, setpoint: Setpoint | float,

@@ -140,9 +140,9 @@ def osp_example(structure: Path, out_dir: Path, *, params: SlewingParams | str |
     native order (Gauss-Seidel, against the delay-0 run), so what the FMUs compute and what the
     engine's ordering does are told apart. The figure is written as ``fmt`` (png, svg, pdf).
     """
-    from azimuthsim.plots.common import check_format
+    from azimuthsim.io import check_figure_format
 
-    check_format(fmt)
+    check_figure_format(fmt)
     p = _params(params)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -179,9 +179,9 @@ def fmpy_example(out_dir: Path, *, params: SlewingParams | str | Path = "fs3510-
     with communication steps of the inner period and of the outer period; compare with the
     native run of the paper's scheme (the outer loop inside the FMU has its order). The figure
     is written as ``fmt`` (png, svg, pdf)."""
-    from azimuthsim.plots.common import check_format
+    from azimuthsim.io import check_figure_format
 
-    check_format(fmt)
+    check_figure_format(fmt)
     p = _params(params)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -13,8 +13,7 @@ from matplotlib import rc_context
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from azimuthsim.errors import InputError
-from azimuthsim.io import FIGURE_FORMATS
+from azimuthsim.io import check_figure_format
 
 DPI = 120
 DEFAULT_FORMAT = "png"
@@ -27,16 +26,9 @@ _METADATA: dict[str, dict[str, Any]] = {"png": {}, "svg": {"Date": None},
                                         "pdf": {"CreationDate": None}}
 
 
-def check_format(fmt: str) -> str:
-    """``fmt`` if it is one of :data:`FIGURE_FORMATS`, else an InputError naming them."""
-    if fmt not in FIGURE_FORMATS:
-        raise InputError(f"figure format {fmt!r} is not one of {', '.join(FIGURE_FORMATS)}")
-    return fmt
-
-
 def figure_name(stem: str, fmt: str) -> str:
     """The file name of figure ``stem`` in format ``fmt`` (``track`` -> ``track.svg``)."""
-    return f"{stem}.{check_format(fmt)}"
+    return f"{stem}.{check_figure_format(fmt)}"
 
 
 def new_figure(figsize: tuple[float, float], dpi: int = DPI) -> Figure:
@@ -49,7 +41,7 @@ def figure_bytes(fig: Figure, fmt: str = DEFAULT_FORMAT, dpi: int = DPI) -> byte
     """The figure saved as ``fmt`` (no tight-bbox pass: the constrained layout already fits),
     the same bytes for the same figure (no dates, fixed SVG ids); the figure is cleared
     afterwards (it is registered nowhere else)."""
-    check_format(fmt)
+    check_figure_format(fmt)
     buf = io.BytesIO()
     try:
         # a fixed salt for the SVG element ids (matplotlib draws them at random otherwise)

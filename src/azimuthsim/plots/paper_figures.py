@@ -31,10 +31,9 @@ from azimuthsim import units
 from azimuthsim.analysis.metrics import settling_time_s, signed_peak
 from azimuthsim.cosim.scheduler import SlewingRun
 from azimuthsim.errors import InputError
-from azimuthsim.io import write_bytes
+from azimuthsim.io import check_figure_format, write_bytes
 from azimuthsim.plots.common import (
     DEFAULT_FORMAT,
-    check_format,
     figure_bytes,
     figure_name,
     new_figure,
@@ -347,7 +346,7 @@ def paper_figures(runs: Mapping[str, SlewingRun]) -> dict[str, Callable[[], Figu
 def render_paper_figures(runs: Mapping[str, SlewingRun],
                          fmt: str = DEFAULT_FORMAT) -> dict[str, bytes]:
     """The eleven figures as ``fmt`` bytes, keyed by file name (fig5a.png ... fig6.png)."""
-    check_format(fmt)
+    check_figure_format(fmt)
     return {figure_name(stem, fmt): _bytes(make(), fmt)
             for stem, make in paper_figures(runs).items()}
 
@@ -432,7 +431,7 @@ def write_run_figure(run: SlewingRun, path: Path, title: str, fmt: str | None = 
     """The overview of one run (:func:`run_figure`) written atomically to ``path`` as ``fmt``
     (png, svg or pdf; default: the one ``path``'s suffix names); returns the path."""
     path = Path(path)
-    fmt = check_format(path.suffix[1:].lower() if fmt is None else fmt)
+    fmt = check_figure_format(path.suffix[1:].lower() if fmt is None else fmt)
     fig = run_figure(run, title)
     path.parent.mkdir(parents=True, exist_ok=True)
     write_bytes(path, _bytes(fig, fmt))

@@ -212,9 +212,9 @@ def stream_run(sc: DPScenario, out_dir: Path, *, thrusters: str = "hydraulic",
                         configurations=[(thrusters, allocator)],
                         slewing_params=slewing_params, engine=engine)
     if plots:
-        from azimuthsim.plots.common import check_format
+        from azimuthsim.io import check_figure_format
 
-        check_format(fmt)  # before the run
+        check_figure_format(fmt)  # before the run
     acc = MetricsAccumulator(sc, end_s=duration)
     plot = DecimatedSink()
     path = Path(out_dir) / "timeseries.parquet"

@@ -31,9 +31,9 @@ from azimuthsim.analysis.linear import (
 )
 from azimuthsim.cosim.scheduler import SlewingRun, StepScenario, simulate_step
 from azimuthsim.errors import InputError
-from azimuthsim.io import write_bytes, write_csv
+from azimuthsim.io import check_figure_format, write_bytes, write_csv
 from azimuthsim.params.schema import SlewingParams
-from azimuthsim.plots.common import DEFAULT_FORMAT, check_format, figure_bytes, new_figure
+from azimuthsim.plots.common import DEFAULT_FORMAT, figure_bytes, new_figure
 from azimuthsim.slewing.azimuth_optimizer import shortest_rotation
 from azimuthsim.slewing.stability import hydraulic_natural_frequency_rad_per_s
 
@@ -214,7 +214,7 @@ def linear_report(
             f"small steps (|step| <= {math.degrees(p.controller.schedule_threshold_rad):g} deg)"
         )
     scenario = _scenario(step_rad, duration_s)  # validates the duration
-    check_format(fmt)
+    check_figure_format(fmt)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
 

@@ -79,9 +79,9 @@ def paper_report(
     ``shown_as`` (the CLI writes into a staged folder that becomes ``shown_as``,
     io.staged_folder)."""
     if plots:
-        from azimuthsim.plots.common import check_format
+        from azimuthsim.io import check_figure_format
 
-        check_format(fmt)  # before the runs
+        check_figure_format(fmt)  # before the runs
     runs = run_paper_scenarios(p, progress=progress)
     rows = compare(runs)
     passed = fidelity_passed(rows)

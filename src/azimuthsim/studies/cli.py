@@ -56,7 +56,7 @@ def register(app: typer.Typer) -> None:
         study = load_spec(spec)
         if out.exists() and not out.is_dir():
             fail(f"--out {out} exists and is not a directory")
-        with progress_bar(0, "cases",
+        with progress_bar("cases",
                           "done {done} · failed {failed} · remaining {remaining}") as prog:
             task = prog.add_task("", total=None, done=0, failed=0, remaining="?")
 

@@ -371,9 +371,9 @@ def run_study(spec: StudySpec, out: Path, *, scheduler: str | None = None,
     from azimuthsim.studies.store import write_table
 
     if reports and plots:
-        from azimuthsim.plots.common import check_format
+        from azimuthsim.io import check_figure_format
 
-        check_format(fmt)  # before any case runs
+        check_figure_format(fmt)  # before any case runs
 
     out = Path(out)
     resolver = Resolver(spec)
