@@ -28,6 +28,7 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py
+	$(BIN)/python benchmarks/console.py
 	$(BIN)/python benchmarks/soak_dp.py
 
 clean:

@@ -76,8 +76,8 @@ def test_steering_to_a_forbidden_sector_keeps_to_the_edge_on_the_thrusters_side(
     import math
 
     from azimuthsim.dp import thrusters as thr
-    from azimuthsim.dp.simulator import SECTOR_CLEARANCE_RAD as C
-    from azimuthsim.dp.simulator import steering_target
+    from azimuthsim.dp.engine import SECTOR_CLEARANCE_RAD as C
+    from azimuthsim.dp.engine import steering_target
 
     sc = load_scenario("weather-reversal")
     spec = next(s for s in sc.thrusters if s.forbidden_sectors_rad and s.kind == "azimuth")

@@ -47,6 +47,7 @@ def test_the_extras_match_pyproject() -> None:
     (["fmu", "build", "--out", "f"], "fmu"),
     (["fmu", "build-controller", "--out", "f"], "fmu"),
     (["sweep", "--spec", "slewing-envelope", "--out", "s"], "studies"),
+    (["serve", "--port", "0"], "console"),
 ])
 def test_a_command_needing_a_missing_extra_names_it(tmp_path: Path, args: list[str],
                                                     extra: str) -> None:

@@ -86,7 +86,7 @@ def test_a_diverging_fleet_slewing_stops_with_a_diagnosis() -> None:
     the motors hold (1e7 N m at the motor shaft against a stall torque of a few hundred N m)
     drives the motor speed past the bound, advance_fleet reports the tick, and the DP's
     diagnosis names the thruster."""
-    from azimuthsim.dp.simulator import _diverged
+    from azimuthsim.dp.engine import _diverged
 
     spec = ThrusterSpec(name="AZ", kind="azimuth", x_m=0.0, y_m=0.0, max_thrust_N=5e5,
                         slewing_params="fs3510-realistic")

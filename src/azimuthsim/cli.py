@@ -492,11 +492,27 @@ def _check_dp_args(duration_s: float | None, out: Path, slewing_params: str | No
         load_params(slewing_params)
 
 
+DP_KERNELS = ("dp_segment", "fleet_slew_windows", "record_event_row")
+"""The compiled kernels a DP run calls (the compile notice counts only these)."""
+
+DpScenarioOpt = Annotated[
+    str | None,
+    typer.Option("--scenario", help="Scenario: station-keeping, setpoint-move, heading-change, "
+                 "weather-reversal, motors-lost, thruster-lost, current-only, current-head, or "
+                 "FILE.toml (required unless --replay)."),
+]
+ReplayOpt = Annotated[
+    Path | None,
+    typer.Option("--replay", help="Replay a console recording (azimuthsim serve --record DIR) "
+                 "from its action log, and check the rows equal the recording's bit for bit."),
+]
+
+
 @app.command()
 @user_errors
 def dp(
-    scenario: ScenarioOpt,
     out: Annotated[Path, typer.Option("--out", help="Directory for the results.")],
+    scenario: DpScenarioOpt = None,
     thrusters: Annotated[
         str, typer.Option("--thrusters", help="ideal (turn instantly) or hydraulic.")
     ] = "hydraulic",
@@ -513,8 +529,24 @@ def dp(
     metrics_start_s: MetricsStartOpt = None,
     fmt: FormatOpt = "png",
     no_plots: NoPlotsOpt = False,
+    replay: ReplayOpt = None,
 ) -> None:
     """Run a DP scenario: vessel, environment, DP controller, allocation, thrusters."""
+    if replay is not None:
+        given = [o for o, v in (("--scenario", scenario), ("--duration-s", duration_s),
+                                ("--seed", seed), ("--slewing-params", slewing_params))
+                 if v is not None]
+        given += [o for o, v, d in (("--thrusters", thrusters, "hydraulic"),
+                                    ("--allocator", allocator, "qp-slew"),
+                                    ("--engine", engine, "compiled")) if v != d]
+        if given:
+            fail(f"--replay takes the run's options from the recording; {given[0]} cannot "
+                 "be given with it")
+        _dp_replay(replay, out, fmt, no_plots, metrics_start_s)
+        return
+    if scenario is None:
+        fail("give --scenario NAME|FILE.toml (or --replay DIR)")
+        return
     _check_dp_args(duration_s, out, slewing_params)
     from azimuthsim import io
     from azimuthsim.dp.metrics import check_metrics_start
@@ -531,7 +563,7 @@ def dp(
     # the staged folder is made (and --out's parent checked) before the simulation: the series
     # is written into it as the run goes
     with io.staged_folder(out, {"command": "dp", **meta}) as stage, \
-            progress_bar("dp", engine=engine) as prog:
+            progress_bar("dp", engine=engine, kernels=DP_KERNELS) as prog:
         task = prog.add_task("", total=total)
         files, m = stream_run(sc, stage, thrusters=thrusters, allocator=allocator,
                               duration_s=total, seed=rng_seed, engine=engine,
@@ -543,6 +575,79 @@ def dp(
                f"{m['rms_position_error_m']:.3f} m, max {m['max_position_error_m']:.3f} m, "
                f"max heading error {m['max_heading_error_deg']:.3f} deg, outside footprint "
                f"{m['time_outside_footprint_s']:.1f} s; wrote {len(files)} files to {out}")
+
+
+def _dp_replay(folder: Path, out: Path, fmt: str, no_plots: bool,
+               metrics_start_s: float | None) -> None:
+    if out.exists() and not out.is_dir():
+        fail(f"--out {out} exists and is not a directory")
+    if metrics_start_s is not None:
+        finite("--metrics-start-s", metrics_start_s)
+    from azimuthsim.console.app import check_replay, replay
+
+    check_replay(folder, out)  # before the progress bar and its compile notice
+    with progress_bar("replay", kernels=DP_KERNELS) as prog:
+        task = prog.add_task("", total=None)
+        files, m, verdict, meta = replay(
+            folder, out, fmt=fmt, plots=not no_plots, metrics_start_s=metrics_start_s,
+            progress=lambda t: prog.update(task, completed=t, description=f"{t:.0f} s"))
+        raise_if_interrupted()
+    from azimuthsim.console.recording import machine
+
+    here, there = machine(), meta.get("machine")
+    if isinstance(there, dict) and there != here:
+        diff = ", ".join(f"{k} {there.get(k)} there, {v} here" for k, v in here.items()
+                         if there.get(k) != v)
+        typer.echo(f"azimuthsim: warning: recorded on another machine or software ({diff}): "
+                   "the last bits may differ", err=True)
+    if verdict is not None:
+        typer.echo(f"azimuthsim: replay of {folder} differs from the recording: {verdict}",
+                   err=True)
+        raise typer.Exit(code=1)
+    typer.echo(f"replay of {folder} ({meta['scenario']}, {meta['duration_s']:g} s, "
+               f"{meta['actions']} controls): the rows equal the recording's bit for bit; RMS "
+               f"position error {m['rms_position_error_m']:.3f} m; wrote {len(files)} files to "
+               f"{out}")
+
+
+@app.command()
+@user_errors
+def serve(
+    scenario: Annotated[str, typer.Option(
+        "--scenario", help="Scenario: a shipped name (station-keeping, ...) or FILE.toml.")
+    ] = "station-keeping",
+    host: Annotated[str, typer.Option(
+        "--host", help="Address to listen on (127.0.0.1: this machine only).")
+    ] = "127.0.0.1",
+    port: Annotated[int, typer.Option("--port", help="TCP port (0: any free one).")] = 8050,
+    speed: Annotated[float, typer.Option(
+        "--speed", help="Simulated time per wall time (0.1 to 50).")] = 1.0,
+    record: Annotated[Path | None, typer.Option(
+        "--record", help="Record the run (series, every control) into this folder when the "
+        "server stops; azimuthsim dp --replay DIR replays it.")] = None,
+    thrusters: Annotated[
+        str, typer.Option("--thrusters", help="ideal or hydraulic (at the start).")
+    ] = "hydraulic",
+    allocator: Annotated[
+        str, typer.Option("--allocator", help="pinv, qp or qp-slew (at the start).")
+    ] = "qp-slew",
+    slewing_params: SlewingParamsOpt = None,
+    seed: SeedOpt = None,
+) -> None:
+    """Serve the live DP console in the browser (docs/console.md); Ctrl-C stops."""
+    if record is not None and record.exists() and not record.is_dir():
+        fail(f"--record {record} exists and is not a directory")
+    if slewing_params is not None:
+        from azimuthsim.params import load_params
+
+        load_params(slewing_params)
+    from azimuthsim.console.app import run_console
+
+    run_console(scenario, host=host, port=port, speed=speed, record=record,
+                thrusters=thrusters, allocator=allocator, slewing_params=slewing_params,
+                seed=seed, echo=lambda line: typer.echo(line),
+                warn=lambda line: typer.echo(line, err=True),
+                before_compile=lambda: compile_notice(DP_KERNELS))
 
 
 @app.command("dp-compare")
@@ -578,7 +683,7 @@ def dp_compare(
     total = duration * len(COMPARE_CONFIGS)
     done: dict[str, float] = {}
     with io.staged_folder(out, {"command": "dp-compare", **meta}) as stage:
-        with progress_bar("dp-compare") as prog:
+        with progress_bar("dp-compare", kernels=DP_KERNELS) as prog:
             task = prog.add_task("", total=total)
 
             def tick(label: str, t: float) -> None:

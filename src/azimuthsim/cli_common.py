@@ -6,7 +6,7 @@ from __future__ import annotations
 import signal
 import sys
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from functools import wraps
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
@@ -295,26 +295,28 @@ def _plain_interval_s() -> float:
     return value if value >= 0 else PLAIN_PROGRESS_INTERVAL_S
 
 
-def compile_notice() -> None:
+def compile_notice(kernels: Collection[str] | None = None) -> None:
     """One stderr line before numba compiles a kernel that has no cache yet (a fresh install,
     or after the package's source changed): the first compiled run is otherwise silent for
-    about two minutes. ``azimuthsim warmup`` compiles everything ahead."""
+    about two minutes. ``kernels``: the names of those the command runs (default: all
+    imported). ``azimuthsim warmup`` compiles everything ahead."""
     from azimuthsim import jit
 
-    missing = jit.uncached_kernels()
+    missing = [k for k in jit.uncached_kernels() if kernels is None or k in kernels]
     if missing:
         typer.echo(f"azimuthsim: compiling {len(missing)} kernel(s) once, about "
                    f"{COMPILE_ESTIMATE_S / 60:.0f} min on a 2-core machine; later runs load them "
                    "from the cache (`azimuthsim warmup` compiles them ahead)", err=True)
 
 
-def progress_bar(label: str, fields_text: str = "", engine: str = "compiled") -> Any:
+def progress_bar(label: str, fields_text: str = "", engine: str = "compiled",
+                 kernels: Collection[str] | None = None) -> Any:
     """The progress display of long work: rich's bar on a terminal, :class:`PlainProgress`
     lines elsewhere. ``fields_text`` formats the task's extra fields (``{done}``...). With the
     compiled engine, says first when kernels are about to be compiled (:func:`compile_notice`).
     The work's total is the task's (``add_task(total=...)``)."""
     if engine == "compiled":
-        compile_notice()
+        compile_notice(kernels)
     if not sys.stderr.isatty():
         return PlainProgress(label, _plain_interval_s(), fields_text)
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn

@@ -46,6 +46,7 @@ EXTRAS: dict[str, tuple[str, ...]] = {
     "fmu": ("pythonfmu", "fmpy", "libcosimpy"),
     "studies": ("dask", "distributed"),
     "pandas": ("pandas",),
+    "console": ("starlette", "uvicorn", "websockets"),
 }
 
 

@@ -71,6 +71,9 @@ AIR_REFERENCE_HEIGHT_M = 10.0
 # --------------------------------------------------------------------------- parameters
 
 
+CHANGE_TARGETS = ("all", "wind")
+
+
 @dataclass(frozen=True, kw_only=True, slots=True)
 class EnvironmentChange(Validated):
     """From ``time_s`` on, over ``ramp_s``: rotate every direction and scale every magnitude."""
@@ -83,6 +86,8 @@ class EnvironmentChange(Validated):
                              low_open=False)
     scale: float = quantity("-", "factor on current and wind speeds and on the wave height", 0.0,
                             10.0, default=1.0, low_open=False)
+    applies_to: str = choice("what it turns and scales: all (wind, waves and current) or wind "
+                             "(a squall)", CHANGE_TARGETS, default="all")
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)
@@ -219,6 +224,7 @@ class EnvironmentSeries:
     wave_drift_m2: Floats  # (n,)
     rotation_rad: Floats  # (n,): rotation of all directions by the change list
     scale: Floats  # (n,): scale of all magnitudes by the change list
+    current_variation_m_per_s: Floats  # (n,): the Gauss-Markov part of the current speed
     wave_drift_mean_m2: float  # stationary mean of wave_drift_m2 at scale 1
     gust_std_m_per_s: float  # standard deviation of the gust harmonics at scale 1
 
@@ -254,19 +260,23 @@ def change_profile(changes: Sequence[EnvironmentChange], time_s: Floats
 
 
 def _gauss_markov(n: int, dt_s: float, sigma: float, time_constant_s: float,
-                  rng: np.random.Generator) -> Floats:
+                  rng: np.random.Generator, previous: float | None = None) -> Floats:
     """Stationary first-order Gauss-Markov samples x_k (mean 0, std sigma), exact in discrete time.
 
     x_dot = -x / T + w (Fossen 2021, ch. 10): x_{k+1} = phi x_k + sigma sqrt(1 - phi^2) w_k with
-    phi = exp(-dt/T), x_0 ~ N(0, sigma^2).
+    phi = exp(-dt/T), x_0 ~ N(0, sigma^2); or, given the ``previous`` sample x_{-1} (a series
+    continued), x_0 = phi x_{-1} + sigma sqrt(1 - phi^2) w_0.
     """
     w = rng.standard_normal(n)
-    if sigma == 0.0:
+    if sigma == 0.0 and not previous:
         return np.zeros(n)
     phi = math.exp(-dt_s / time_constant_s)
     drive = sigma * math.sqrt(max(0.0, 1.0 - phi * phi))
     e = drive * w
-    e[0] = sigma * w[0]
+    if previous is None:
+        e[0] = sigma * w[0]
+    else:
+        e[0] = e[0] + phi * previous
     # the recursion x_k = e_k + phi x_{k-1} in plain floats: the very arithmetic of
     # scipy.signal.lfilter([1], [1, -phi], e) (so the same bits), without importing scipy.signal
     # (about a second) into every DP run
@@ -282,8 +292,9 @@ def _gauss_markov(n: int, dt_s: float, sigma: float, time_constant_s: float,
 _CHUNK = 1024
 
 
-def _phasor_sum(n: int, dt_s: float, freq: Floats, coef: np.ndarray) -> np.ndarray:
-    """z(t_k) = sum_i coef_i exp(i freq_i t_k) on the environment's grid t_k = k dt_s,
+def _phasor_sum(n: int, dt_s: float, freq: Floats, coef: np.ndarray,
+                start_s: float = 0.0) -> np.ndarray:
+    """z(t_k) = sum_i coef_i exp(i freq_i t_k) on the environment's grid t_k = start_s + k dt_s,
     k = 0 .. n-1 (freq in rad/s, complex coef).
 
     In chunks of _CHUNK samples: exp(i f t_{c+j}) = exp(i f t_c) exp(i f j dt), both factors
@@ -297,16 +308,17 @@ def _phasor_sum(n: int, dt_s: float, freq: Floats, coef: np.ndarray) -> np.ndarr
     step = np.exp(1j * np.outer(np.arange(min(_CHUNK, n), dtype=float) * dt_s, freq))
     for start in range(0, n, _CHUNK):
         m = min(_CHUNK, n - start)
-        base = coef * np.exp(1j * freq * (float(start) * dt_s))
+        base = coef * np.exp(1j * freq * (start_s + float(start) * dt_s))
         # a plain product and sum, not a BLAS matmul: threaded BLAS on a busy 2-core machine
         # made this 10 to 50 times slower at random
         out[start:start + m] = (step[:m] * base).sum(axis=1)
     return out
 
 
-def _harmonics(n: int, dt_s: float, freq: Floats, amp: Floats, phase: Floats) -> Floats:
-    """sum_i amp_i cos(freq_i t_k + phase_i) on t_k = k dt_s (freq in rad/s)."""
-    z = _phasor_sum(n, dt_s, freq, amp * np.exp(1j * phase))
+def _harmonics(n: int, dt_s: float, freq: Floats, amp: Floats, phase: Floats,
+               start_s: float = 0.0) -> Floats:
+    """sum_i amp_i cos(freq_i t_k + phase_i) on t_k = start_s + k dt_s (freq in rad/s)."""
+    z = _phasor_sum(n, dt_s, freq, amp * np.exp(1j * phase), start_s)
     return np.ascontiguousarray(z.real)
 
 
@@ -319,7 +331,7 @@ def _gusts(time_s: Floats, dt_s: float, mean_speed: float, rng: np.random.Genera
     f = edges[:-1] + rng.uniform(0.0, 1.0, GUST_COMPONENTS) * width
     phase = rng.uniform(0.0, 2.0 * math.pi, GUST_COMPONENTS)
     amp = np.sqrt(2.0 * froya_spectrum(f, mean_speed) * width)
-    return (_harmonics(time_s.shape[0], dt_s, 2.0 * math.pi * f, amp, phase),
+    return (_harmonics(time_s.shape[0], dt_s, 2.0 * math.pi * f, amp, phase, float(time_s[0])),
             float(np.sqrt(0.5 * amp @ amp)))
 
 
@@ -344,7 +356,7 @@ def _drift_envelope(time_s: Floats, dt_s: float, p: EnvironmentParams, cutoff_ra
     s = jonswap_spectrum(w, hs, p.peak_period_s, p.wave_jonswap_gamma)
     s = s * (hs**2 / 16.0) / float(s @ width)
     amp = np.sqrt(2.0 * s * width * drift_transfer(w, cutoff_rad_per_s))
-    z = _phasor_sum(time_s.shape[0], dt_s, w - wp, amp * np.exp(1j * eps))
+    z = _phasor_sum(time_s.shape[0], dt_s, w - wp, amp * np.exp(1j * eps), float(time_s[0]))
     out: Floats = z.real**2 + z.imag**2
     return out, float(amp @ amp)
 
@@ -355,8 +367,20 @@ def _frozen(a: Floats) -> Floats:
 
 
 def build_environment(p: EnvironmentParams, vessel: VesselParams, duration_s: float,
-                      dt_s: float, seed: int) -> EnvironmentSeries:
-    """Precompute the environment on t_k = k dt_s for k = 0 .. floor(duration_s / dt_s)."""
+                      dt_s: float, seed: int, *, start_index: int = 0, block: int = 0,
+                      current_previous_m_per_s: float | None = None) -> EnvironmentSeries:
+    """Precompute the environment on t_k = (start_index + k) dt_s for k = 0 ..
+    floor(duration_s / dt_s).
+
+    A run of unknown length (the live console, dp.engine) builds it block by block: block b > 0
+    starts at sample ``start_index`` and continues the current's Gauss-Markov variation from
+    its previous sample (``current_previous_m_per_s``, the last block's
+    ``current_variation_m_per_s`` before ``start_index``) with a generator of its own (seeded
+    by (seed, b)). The gusts and the wave drift are sums of harmonics whose frequencies and
+    phases come from the seed alone, evaluated at the absolute times: they run on across a
+    block boundary, also when the weather's parameters change there. Block 0 at sample 0 is
+    the whole-run environment of ``azimuthsim dp``.
+    """
     if not (isinstance(dt_s, int | float) and math.isfinite(dt_s) and dt_s > 0.0):
         raise TimingError(f"environment step dt_s = {dt_s!r} s must be finite and > 0")
     if not (isinstance(duration_s, int | float) and math.isfinite(duration_s)
@@ -365,13 +389,19 @@ def build_environment(p: EnvironmentParams, vessel: VesselParams, duration_s: fl
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ParameterError(f"seed must be a non-negative integer, got {seed!r}")
     n = math.floor(duration_s / dt_s + 1e-9) + 1
-    t: Floats = np.arange(n, dtype=float) * float(dt_s)
+    t: Floats = (np.arange(n, dtype=float) + float(start_index)) * float(dt_s)
     rng_current, rng_wind, rng_waves = (np.random.default_rng(s)
                                         for s in np.random.SeedSequence(seed).spawn(3))
-    rot, scale = change_profile(p.changes, t)
+    if block > 0:
+        rng_current = np.random.default_rng([seed, block])
+    rot, scale = change_profile([c for c in p.changes if c.applies_to == "all"], t)
+    wind_rot, wind_scale = rot, scale
+    if any(c.applies_to == "wind" for c in p.changes):  # a squall: on top, for the wind only
+        w_rot, w_scale = change_profile([c for c in p.changes if c.applies_to == "wind"], t)
+        wind_rot, wind_scale = rot + w_rot, scale * w_scale
 
     x = _gauss_markov(n, dt_s, p.current_variation_m_per_s, p.current_time_constant_s,
-                      rng_current)
+                      rng_current, current_previous_m_per_s if block > 0 else None)
     speed = scale * (p.current_speed_m_per_s + x)
     to = p.current_to_n_rad + rot
     current = np.column_stack((speed * np.cos(to), speed * np.sin(to)))
@@ -381,16 +411,17 @@ def build_environment(p: EnvironmentParams, vessel: VesselParams, duration_s: fl
         gust, gust_std = _gusts(t, dt_s, u0, rng_wind)
     else:
         gust, gust_std = np.zeros(n), 0.0
-    wind_speed = np.maximum(0.0, scale * (u0 + gust))
+    wind_speed = np.maximum(0.0, wind_scale * (u0 + gust))
 
     drift, drift_mean = _drift_envelope(t, dt_s, p, vessel.wave_drift.cutoff_frequency_rad_per_s,
                                         rng_waves)
     return EnvironmentSeries(
         dt_s=float(dt_s), seed=seed, time_s=_frozen(t), current_n_m_per_s=_frozen(current),
         wind_speed_m_per_s=_frozen(wind_speed),
-        wind_from_n_rad=_frozen(_wrapped(p.wind_from_n_rad + rot)),
+        wind_from_n_rad=_frozen(_wrapped(p.wind_from_n_rad + wind_rot)),
         wave_from_n_rad=_frozen(_wrapped(p.wave_from_n_rad + rot)),
         wave_drift_m2=_frozen(scale**2 * drift), rotation_rad=_frozen(rot),
+        current_variation_m_per_s=_frozen(x),
         scale=_frozen(scale), wave_drift_mean_m2=drift_mean, gust_std_m_per_s=gust_std,
     )
 

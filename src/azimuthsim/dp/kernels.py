@@ -129,6 +129,32 @@ def record_row(
 
 
 @jitable
+def record_event_row(out: np.ndarray, row: int, k: int, inner_period_ns: int, x: np.ndarray,
+                     vk: VesselConstants, env: EnvironmentSamples, ke: int, cmd: Commands,
+                     f: FleetArrays) -> None:
+    """The row of tick k (a vessel tick) where a segment starts: the thrust and azimuths at
+    t_k and the environment at sample ``ke``, computed as :func:`dp_segment` computes them
+    for the rows inside a segment (the same compiled code with engine="compiled"), so that a
+    row's bits do not depend on where the segments were cut (dp.engine: a live run cuts them
+    where the wall clock says, its replay where the events are)."""
+    n = f.kind.shape[0]
+    thrust = np.empty(n)
+    az = np.empty(n)
+    for i in range(n):
+        thrust[i] = thrust_from_speed(f.shaft_speed_fraction[i], f.max_thrust_N[i])
+        az[i] = f.azimuth_rad[i]
+    e = environment_force(env.wind_speed_m_per_s[ke], env.wind_from_n_rad[ke],
+                          env.wave_from_n_rad[ke], env.wave_drift_m2[ke], x[2], x[3], x[4], vk)
+    record_row(out, row, tick_time_s(k, inner_period_ns), x, cmd, e, thrust, az, f)
+
+
+@jitable
+def tick_time_s(k: int, inner_period_ns: int) -> float:
+    """t_k = k T_in as timing.Clock.time_s computes it: the integer k T_in [ns], divided once."""
+    return (k * inner_period_ns) / 1_000_000_000
+
+
+@jitable
 def steering_loads(
     kind: np.ndarray, thrust_N: np.ndarray, azimuth_rad: np.ndarray, x_m: np.ndarray,
     y_m: np.ndarray, propeller_diameter_m: np.ndarray, steering_lever_m: np.ndarray,
@@ -178,10 +204,13 @@ fleet_slew_windows_compiled = cached_kernel(fleet_slew_windows, **KERNEL_OPTIONS
 
 def dp_segment(
     k_start: int, k_stop: int, vessel_ratio: int, inner_period_ns: int, x: np.ndarray,
-    vk: VesselConstants, env: EnvironmentSamples, cmd: Commands, fleet: FleetArrays,
-    out: np.ndarray,
+    vk: VesselConstants, env: EnvironmentSamples, env_offset: int, cmd: Commands,
+    fleet: FleetArrays, out: np.ndarray, out_offset: int,
 ) -> int:
     """Ticks k_start <= k < k_stop (module docstring); the state arrays are updated in place.
+
+    ``env`` holds the environment's samples from vessel tick ``env_offset`` on, ``out`` the
+    rows from row ``out_offset`` on (0 and 0 for a whole run in memory; dp.engine's blocks).
 
     At a vessel tick (k mod vessel_ratio = 0) other than k_start: record row k / vessel_ratio
     (the caller records k_start's row itself, after the faults and before its outer update),
@@ -211,14 +240,16 @@ def dp_segment(
             for i in range(n):
                 thrust[i] = thrust_from_speed(f.shaft_speed_fraction[i], f.max_thrust_N[i])
                 az[i] = f.azimuth_rad[i]
-            e = environment_force(env.wind_speed_m_per_s[kv], env.wind_from_n_rad[kv],
-                                  env.wave_from_n_rad[kv], env.wave_drift_m2[kv], x[2], x[3],
+            ke = kv - env_offset
+            e = environment_force(env.wind_speed_m_per_s[ke], env.wind_from_n_rad[ke],
+                                  env.wave_from_n_rad[ke], env.wave_drift_m2[ke], x[2], x[3],
                                   x[4], vk)
             if k != k_start:
-                record_row(out, kv, k * inner_period_s, x, cmd, e, thrust, az, f)
+                record_row(out, kv - out_offset, tick_time_s(k, inner_period_ns), x, cmd, e,
+                           thrust, az, f)
             steering_loads(f.kind, thrust, az, f.x_m, f.y_m, f.propeller_diameter_m,
                            f.steering_lever_m, f.gear_ratio, f.slewing, x[2], x[3], x[4], x[5],
-                           env.current_n_m_per_s[kv, 0], env.current_n_m_per_s[kv, 1],
+                           env.current_n_m_per_s[ke, 0], env.current_n_m_per_s[ke, 1],
                            f.load_torque_Nm)
             for j in range(6):
                 if not math.isfinite(x[j]):
@@ -229,8 +260,8 @@ def dp_segment(
         if vessel_tick:
             force = fleet_force(f.kind, thrust, az, f.fixed_angle_rad, f.x_m, f.y_m)
             y = rk4_vessel_step(x[0], x[1], x[2], x[3], x[4], x[5], force[0] + e[0],
-                                force[1] + e[1], force[2] + e[2], env.current_n_m_per_s[kv, 0],
-                                env.current_n_m_per_s[kv, 1], vk, h_v)
+                                force[1] + e[1], force[2] + e[2], env.current_n_m_per_s[ke, 0],
+                                env.current_n_m_per_s[ke, 1], vk, h_v)
             for j in range(6):
                 x[j] = y[j]
         k += span
@@ -238,3 +269,4 @@ def dp_segment(
 
 
 dp_segment_compiled = cached_kernel(dp_segment, **KERNEL_OPTIONS)
+record_event_row_compiled = cached_kernel(record_event_row, **KERNEL_OPTIONS)

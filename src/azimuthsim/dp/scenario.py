@@ -291,6 +291,11 @@ def scenario_from_dict(data: dict[str, Any], source: str) -> DPScenario:
 
 def load_scenario(name_or_path: str) -> DPScenario:
     """A shipped scenario by name (see SCENARIO_NAMES) or a user's TOML file."""
-    data, source, _text = load_named_toml(str(name_or_path), SCENARIO_NAMES, "azimuthsim.dp",
-                                          "scenarios", "scenario", ParameterError)
-    return scenario_from_dict(data, source)
+    return load_scenario_text(name_or_path)[0]
+
+
+def load_scenario_text(name_or_path: str) -> tuple[DPScenario, str]:
+    """:func:`load_scenario` and the file's text (a recording keeps it: console.recording)."""
+    data, source, text = load_named_toml(str(name_or_path), SCENARIO_NAMES, "azimuthsim.dp",
+                                         "scenarios", "scenario", ParameterError)
+    return scenario_from_dict(data, source), text

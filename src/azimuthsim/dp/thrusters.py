@@ -235,6 +235,18 @@ class Fleet:
             self.swash_limit_rad[i] = swash_limit(p, int(self.healthy_motors[i]))
             self.speed_bound_rad_per_s[i] = speed_bound(p, int(self.healthy_motors[i]))
 
+    def restore(self, i: int) -> None:
+        """Thruster i available again with all its installed motors (a repaired fault)."""
+        self.available[i] = 1.0
+        p = self.models[i].slewing_params
+        if p is not None:
+            lost = p.motor.motors_installed - int(self.healthy_motors[i])
+            self.healthy_motors[i] = p.motor.motors_installed
+            if lost:
+                self.displacement_m3_per_rad[i] = self.intact_displacement_m3_per_rad[i]
+                self.swash_limit_rad[i] = self.intact_swash_limit_rad[i]
+                self.speed_bound_rad_per_s[i] = speed_bound(p, p.motor.motors_installed)
+
     def outer_step(self, azimuth_setpoint_rad: np.ndarray, shaft_speed_cmd: np.ndarray) -> None:
         """At an outer tick: hold the propeller commands; ideal azimuths jump to their setpoint;
         hydraulic ones run the slewing outer loop (optimizer eq. 10, target eq. 14, gains

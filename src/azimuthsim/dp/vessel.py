@@ -283,6 +283,25 @@ class VesselParams:
 # --------------------------------------------------------------------------- matrices
 
 
+BOW_FRACTION = 0.2
+"""Share of the length over which the drawn outline tapers to the stem (a plan-view sketch
+inside the hull's bounding box |x| <= L/2, |y| <= B/2 about the CO, the box dp.layout checks
+thruster positions against)."""
+
+
+def hull_outline_m(length_m: float, beam_m: float) -> np.ndarray:
+    """Plan view of the hull in the body frame (x forward, y to starboard, m), closed: a
+    transom stern at x = -L/2, parallel sides, the bow tapering over :data:`BOW_FRACTION` L
+    to the stem at x = L/2."""
+    half_l, half_b = length_m / 2.0, beam_m / 2.0
+    shoulder = half_l - BOW_FRACTION * length_m
+    bow_x = shoulder + (half_l - shoulder) * np.array([0.0, 0.45, 0.75, 0.93, 1.0])
+    bow_y = half_b * np.array([1.0, 0.92, 0.66, 0.33, 0.0])
+    x = np.concatenate([[-half_l], bow_x, bow_x[-2::-1], [-half_l, -half_l]])
+    y = np.concatenate([[half_b], bow_y, -bow_y[-2::-1], [-half_b, half_b]])
+    return np.column_stack([x, y])
+
+
 def rotation(psi_rad: float) -> Floats:
     """R(psi): body-to-NED rotation of the 3-DOF model (Fossen 2021, ch. 2: rotation about z).
 

@@ -25,10 +25,12 @@ from typing import Any
 import numpy as np
 
 from azimuthsim import __version__, io
+from azimuthsim.dp.actions import Action
 from azimuthsim.dp.edge_units import edge_block
+from azimuthsim.dp.engine import RowSink
 from azimuthsim.dp.metrics import MetricsAccumulator, dp_metrics
 from azimuthsim.dp.scenario import DPScenario
-from azimuthsim.dp.simulator import DPRun, RowSink, run_options, simulate_dp
+from azimuthsim.dp.simulator import DPRun, run_options, simulate_dp
 from azimuthsim.errors import OutputError
 
 COMPARE_CONFIGS = (("ideal", "pinv"), ("hydraulic", "pinv"), ("hydraulic", "qp"),
@@ -201,10 +203,13 @@ def stream_run(sc: DPScenario, out_dir: Path, *, thrusters: str = "hydraulic",
                slewing_params: str | None = None,
                progress: Callable[[float], None] | None = None,
                fmt: str = "png", plots: bool = True,
+               actions: Sequence[tuple[int, Action]] = (),
+               environment_block_s: float | None = None,
                ) -> tuple[list[Path], dict[str, float]]:
     """Run a scenario writing its outputs into ``out_dir`` as it goes (timeseries.parquet by
     row groups, then metrics.json and the figures as ``fmt``, none if not ``plots``): the
-    memory stays flat however long the run.
+    memory stays flat however long the run. ``actions`` and ``environment_block_s``: a
+    recorded operator's (simulate_dp; ``azimuthsim dp --replay``).
     The options and the metrics start are checked before the simulation starts. Returns the
     files written and the metrics."""
     duration, rng_seed = run_options(sc, thrusters, allocator, engine, duration_s, seed)
@@ -222,7 +227,8 @@ def stream_run(sc: DPScenario, out_dir: Path, *, thrusters: str = "hydraulic",
         sinks: list[RowSink] = [table, acc, *([plot] if plots else [])]
         run = simulate_dp(sc, thrusters=thrusters, allocator=allocator, duration_s=duration,
                           seed=rng_seed, engine=engine, slewing_params=slewing_params,
-                          progress=progress, sinks=sinks)
+                          progress=progress, sinks=sinks, actions=actions,
+                          environment_block_s=environment_block_s)
     metrics = acc.result()
     drawn = replace(run, columns=plot.columns()) if plots else None
     files = [path, *_write_metrics_and_figures(drawn, metrics, Path(out_dir), meta, fmt)]

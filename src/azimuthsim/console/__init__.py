@@ -1,0 +1,1 @@
+"""The live DP console: ``azimuthsim serve`` (docs/console.md)."""

@@ -1,0 +1,700 @@
+"""The DP co-simulation as a machine that is advanced tick by tick and can be steered while it
+runs: :class:`DPEngine`. ``azimuthsim dp`` (dp.simulator.simulate_dp) runs one to the end;
+the live console (azimuthsim.console) advances one in step with the wall clock and hands it
+the operator's actions; ``azimuthsim dp --replay`` runs one with a recorded action log. All
+three run this code: the same ticks, the same arithmetic.
+
+Tick order at inner tick k (t_k = k T_in), written down in docs/architecture.md:
+
+1. faults due at t_k take effect (motors lost: the slewing displacement shrinks; thruster lost:
+   it is marked unavailable, its propeller spins down and allocation re-plans without it); then
+   the operator's actions due at t_k (dp.actions; only at outer ticks): setpoint, mode,
+   joystick demand, weather (the environment is rebuilt from t_k on), faults and restores,
+   allocator, thruster set, reset;
+2. if k is a vessel tick (k mod N_v = 0): record the row for t_k (vessel pose and velocity,
+   errors, each thruster's commanded and actual azimuth and thrust, pressures);
+3. if k is an outer tick (k mod N_out = 0): measure the pose (+ optional noise) and the wind,
+   run the DP controller (reference model + nonlinear PID + wind feed-forward) -> tau_cmd (in
+   joystick mode: the operator's demand instead), run the allocation with the thrusters'
+   actual azimuths and availability -> thrust and azimuth commands (qp-slew: thrust planned
+   within each hydraulic azimuth's reachable wedge, azimuth command = the unconstrained qp
+   direction; docs/dp.md), and run each hydraulic thruster's slewing outer loop on its new
+   azimuth command; hold all;
+4. every tick: advance each thruster (propeller speed lag; slewing PD + plant) to t_{k+1};
+5. if k is a vessel tick: the thrust (actual azimuths and thrusts at t_k) plus the environment
+   force at t_k act on the vessel, held over the vessel period; RK4 to t_k + T_v.
+
+Outer before inner when both fall due; the vessel sees the thrusters' state at the start of its
+period (zero-order hold).
+
+Execution: :meth:`DPEngine.advance` stops at the event ticks (outer ticks, faults, setpoint
+changes, the stop) for steps 1-3, and runs the ticks between two events through
+dp.kernels.dp_segment (steps 2, 4 and 5), compiled or as plain Python (``engine``).
+
+Rows: the kernels write the rows into a block of at most ``chunk_rows`` rows
+(:class:`RowBuffer`) that is handed on to the row sinks (:class:`RowSink`) whenever it is
+full, so that the memory stays flat however long the run. The environment is likewise built
+in blocks (dp.environment.build_environment's ``start_index``): one for a run of known
+length, blocks of :data:`LIVE_ENVIRONMENT_BLOCK_S` for a live one, and a new block from the
+tick of a weather action on.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import replace
+from typing import Any, Protocol
+
+import numpy as np
+
+from azimuthsim.dp import actions as act
+from azimuthsim.dp import thrusters as thr
+from azimuthsim.dp.allocation import make_allocator
+from azimuthsim.dp.dp_controller import add_measurement_noise, design_gains, dp_update
+from azimuthsim.dp.dp_controller import initial_state as controller_initial_state
+from azimuthsim.dp.environment import (
+    EnvironmentParams,
+    EnvironmentSeries,
+    build_environment,
+    change_profile,
+    wind_forces_b,
+)
+from azimuthsim.dp.kernels import (
+    Commands,
+    EnvironmentSamples,
+    column_names,
+    dp_segment,
+    dp_segment_compiled,
+    fleet_slew_windows,
+    fleet_slew_windows_compiled,
+    record_event_row,
+    record_event_row_compiled,
+)
+from azimuthsim.dp.layout import active_sectors, in_sector
+from azimuthsim.dp.scenario import DPScenario
+from azimuthsim.dp.vessel import linear_damping, mass_matrix
+from azimuthsim.errors import DivergenceError, InputError
+from azimuthsim.slewing.azimuth_optimizer import shortest_rotation
+
+SECTOR_CLEARANCE_RAD = math.radians(2.0)
+"""How far outside a forbidden sector's edge a hydraulic azimuth is steered when the wanted
+direction lies inside the sector: twice the realistic set's largest overshoot (1 deg), so that
+the slewing loop's overshoot and tracking error do not carry the thrust into the sector."""
+
+IDEAL_WINDOW_RAD = math.pi
+"""Half-width of the window of an ideal azimuth (it turns at once)."""
+
+LIVE_ENVIRONMENT_BLOCK_S = 3600.0
+"""Length of the environment's blocks in a run of unknown length (the live console, and the
+replay of its recording): an hour at 10 Hz, some 2 MB."""
+
+
+class RowSink(Protocol):
+    """Where the rows of a run go, block by block, in time order."""
+
+    def begin(self, columns: Sequence[str], n_rows: int) -> None:
+        """Called once before the first block: the column names (dp.kernels.column_names, SI)
+        and the number of rows the run will record (0 where it is not known: a live run)."""
+
+    def write_rows(self, rows: np.ndarray) -> None:
+        """The next rows, (m, columns), SI; valid only during the call (copy what is kept)."""
+
+
+class RowBuffer:
+    """The rows the kernels write: a (capacity, columns) block holding rows ``first`` ..
+    ``first + capacity - 1`` (capacity: ``chunk_rows``, or the run's ``total_rows`` if fewer,
+    plus a segment's rows); every ``chunk_rows`` completed rows are handed on to the sinks
+    (exactly those blocks, so that the metrics' block sums are the same however the rows
+    travel) and the rest moves to the front."""
+
+    def __init__(self, n_columns: int, sinks: Sequence[RowSink], chunk_rows: int,
+                 max_rows_per_segment: int, total_rows: int = 0) -> None:
+        self._sinks = tuple(sinks)
+        self._chunk = chunk_rows
+        held = min(chunk_rows, total_rows) if total_rows > 0 else chunk_rows
+        self.rows = np.zeros((held + max_rows_per_segment + 1, n_columns))
+        self.first = 0  # the absolute number of rows[0]
+        self.handed_on = 0
+
+    def make_room(self, done: int, last: int) -> None:
+        """Rows before ``done`` are recorded and rows up to ``last`` are about to be: hand on
+        whole blocks until they fit."""
+        while done - self.first >= self._chunk or last - self.first >= self.rows.shape[0]:
+            m = min(self._chunk, done - self.first)
+            self._hand_on(m)
+
+    def finish(self, done: int) -> None:
+        """Rows before ``done`` are recorded: hand on all of them."""
+        while self.first < done:
+            self._hand_on(min(self._chunk, done - self.first))
+
+    def _hand_on(self, m: int) -> None:
+        if m <= 0:
+            raise RuntimeError("row buffer: a segment longer than the buffer")
+        for s in self._sinks:
+            s.write_rows(self.rows[:m])
+        rest = self.rows.shape[0] - m
+        self.rows[:rest] = self.rows[m:]
+        self.first += m
+        self.handed_on += m
+
+    def latest(self, done: int) -> np.ndarray:
+        """The last recorded row (``done`` rows recorded, at least one)."""
+        row: np.ndarray = self.rows[done - 1 - self.first]
+        return row
+
+
+def _first_tick_at(tick_of: Callable[[int], float], inner_period_s: float, t_s: float,
+                   eps_s: float) -> int:
+    """The first inner tick k with t_k >= t_s - eps_s."""
+    k = max(0, math.ceil((t_s - eps_s) / inner_period_s))
+    while k > 0 and tick_of(k - 1) >= t_s - eps_s:
+        k -= 1
+    while tick_of(k) < t_s - eps_s:
+        k += 1
+    return k
+
+
+def _diverged(t_s: float, x: np.ndarray, fleet: thr.Fleet | None = None,
+              names: tuple[str, ...] = ()) -> DivergenceError:
+    """The diagnosis: which thruster's slewing left the physical region (step_loop's check),
+    or else the vessel state."""
+    if fleet is not None:
+        for i, name in enumerate(names):
+            s = fleet.slewing[i]
+            if fleet.kind[i] == thr.HYDRAULIC_AZIMUTH and (
+                    not np.all(np.isfinite(s))
+                    or abs(s[2]) > fleet.speed_bound_rad_per_s[i]):
+                return DivergenceError(
+                    f"DP simulation diverged at t = {t_s:g} s: the slewing of {name} left the "
+                    f"physical region (swash {s[0]:.3g} rad, pressure {s[1]:.3g} Pa, motor "
+                    f"speed {s[2]:.3g} rad/s; bound {fleet.speed_bound_rad_per_s[i]:.3g} rad/s)"
+                    " - a load torque beyond what the set can hold, or an inner period too "
+                    "long for the set's integrator (docs/numerics.md)")
+    return DivergenceError(f"DP simulation diverged at t = {t_s:g} s (vessel state "
+                           f"{x[:3].tolist()}, {x[3:].tolist()})")
+
+
+def steering_target(m: thr.ThrusterModel, wanted_rad: float, planned_rad: float,
+                    current_rad: float, available: dict[str, bool] | None = None) -> float:
+    """Where a hydraulic azimuth is steered: the unconstrained (qp) direction ``wanted_rad``; if
+    that lies in a forbidden sector, the sector's edge nearer to the thruster's current azimuth
+    (the edge it reaches first, and a choice that does not flip while the wanted direction
+    wanders about inside the sector); the sector widened by :data:`SECTOR_CLEARANCE_RAD` on
+    each side (a direction within the clearance counts as inside). Other thrusters
+    keep the planned direction. The sectors
+    are those in force (layout.active_sectors; ``available``: name -> availability, default
+    all available).
+
+    Steering to the edge nearer to the *wanted* direction flipped the target between the two
+    edges whenever the wanted direction crossed the sector's middle, and the thruster slewed
+    back and forth across the sector with little thrust (found by the capability study with a
+    stern azimuth lost, docs/studies.md). The result is continuous: the edge nearest the wanted
+    angle's own turn count.
+    """
+    if m.spec.kind != "azimuth" or not m.hydraulic:
+        return planned_rad
+    for lo0, hi0 in active_sectors(m.spec, available or {}):
+        # the sector widened by the clearance on each side: a wanted direction just outside
+        # the edge would let the overshoot carry the thrust in
+        lo, hi = lo0 - SECTOR_CLEARANCE_RAD, hi0 + SECTOR_CLEARANCE_RAD
+        if in_sector(wanted_rad, (lo, hi)):
+            d = (wanted_rad - lo) % (2.0 * math.pi)  # 0 < d < hi - lo (in_sector)
+            lo_c, hi_c = wanted_rad - d, wanted_rad + (hi - lo - d)
+            d_lo = abs(shortest_rotation(current_rad - lo_c))
+            d_hi = abs(shortest_rotation(current_rad - hi_c))
+            if d_lo <= d_hi:
+                return lo_c
+            return hi_c
+    return wanted_rad
+
+
+def thruster_set_names(sets: Sequence[str]) -> tuple[str, ...]:
+    """The thruster sets a live run can switch between: ideal, or a slewing set."""
+    return ("ideal", *sets)
+
+
+class DPEngine:
+    """One DP run's state and its advance (module docstring for the tick order).
+
+    ``thrusters``, ``allocator``, ``engine``, ``slewing_params`` and ``seed`` as for
+    dp.simulator.simulate_dp (checked there, by run_options). ``environment_block_s``: the
+    length of the environment's blocks (None: one block of ``duration_s``, a run of known
+    length); ``chunk_rows``: rows handed to the sinks at a time.
+    """
+
+    def __init__(self, sc: DPScenario, *, thrusters: str, allocator: str, engine: str,
+                 slewing_params: str | None, seed: int, sinks: Sequence[RowSink],
+                 chunk_rows: int, duration_s: float | None = None,
+                 environment_block_s: float | None = None) -> None:
+        self.sc = sc
+        self.clock = sc.clock
+        self.nv = sc.vessel_ratio
+        if self.clock.ratio % self.nv:
+            raise InputError("the outer period must be a whole number of vessel periods")
+        self.h_in = self.clock.inner_period_s
+        self.h_v = self.nv * self.h_in
+        self.seed = seed
+        self.engine = engine
+        self.names = tuple(s.name for s in sc.thrusters)
+        self.columns = column_names(self.names)
+        self._segment = dp_segment_compiled if engine == "compiled" else dp_segment
+        self._windows_of = (fleet_slew_windows_compiled if engine == "compiled"
+                            else fleet_slew_windows)
+        self._record = record_event_row_compiled if engine == "compiled" else record_event_row
+        if environment_block_s is None and duration_s is None:
+            raise InputError("a DP engine needs a duration or an environment block length")
+        self._env_block_s = environment_block_s
+        self._duration_s = duration_s
+        self._launch = (thrusters, allocator, slewing_params)
+        self._sinks = tuple(sinks)
+        n_rows = (0 if duration_s is None
+                  else self.clock.ticks_for(duration_s) // self.nv + 1)
+        for s in self._sinks:
+            s.begin(self.columns, n_rows)
+        self.rows = RowBuffer(len(self.columns), self._sinks, chunk_rows,
+                              self.clock.ratio // self.nv + 1, n_rows)
+        self.k = 0
+        self.recorded = 0  # rows recorded
+        self._actions: list[tuple[int, act.Action]] = []
+        self._env_block = 0
+        self._env_start = 0
+        self._weather_due = False
+        self._current_carry_scale = 1.0
+        self.skipped: list[tuple[float, str]] = []  # (time, why) of actions that could not apply
+        self._start(0, 0.0)
+
+    # ------------------------------------------------------------------ state
+    def _start(self, k: int, t0_s: float) -> None:
+        """The scenario's start at tick k (0, or a reset): its events shifted by t0_s."""
+        sc = self.sc
+        thrusters, allocator, slewing_params = self._launch
+        self.t0_s = t0_s
+        self.mode = "dp"
+        self.joystick = np.zeros(3)
+        self.operator_setpoint: tuple[float, float, float] | None = None
+        self.thrusters_mode, self.slewing_set = thrusters, slewing_params
+        self.models = [thr.thruster_model(s, thrusters, slewing_params) for s in sc.thrusters]
+        thr.check_motor_faults(self.models, [(f.thruster, f.motors) for f in sc.faults
+                                             if f.kind == "motors-lost"])
+        self.fleet = thr.Fleet.build(self.models, 0.0)  # azimuths start pointing forward
+        # motors lost per thruster, whatever the thruster set: a set switch (through ideal,
+        # which has no motors) carries them over
+        self.lost_motors = {n: 0 for n in self.names}
+        self.decay = np.array([math.exp(-self.h_in / s.thrust_time_constant_s)
+                               for s in sc.thrusters])
+        self.arrays = thr.fleet_arrays(self.fleet, self.decay)
+        self.x = np.array([*sc.initial_eta_n, 0.0, 0.0, 0.0])  # (eta_n, nu_b)
+        self.vk = sc.vessel.constants
+        self.gains = design_gains(mass_matrix(sc.vessel), linear_damping(sc.vessel),
+                                  sc.controller)
+        self.cstate = controller_initial_state(self.x[:3].copy())
+        self.noise_rng = np.random.default_rng(self.seed + 1_000_003 + (k // self.clock.ratio
+                                                                        if k else 0))
+        self._set_allocator(allocator)
+        self.pending = sorted((replace(f, time_s=f.time_s + t0_s) for f in sc.faults),
+                              key=lambda f: f.time_s)
+        self._setpoint_ticks = sorted(
+            self._tick_at(sp.time_s + t0_s, 0.0) for sp in sc.setpoints)
+        self.weather = replace(sc.environment, changes=tuple(
+            replace(c, time_s=c.time_s + t0_s) for c in sc.environment.changes))
+        if k > 0:
+            self._env_block += 1
+        self._build_environment(k // self.nv)
+        self.windows = np.zeros((len(sc.thrusters), 2))
+        self._set_shape()
+        if k == 0:
+            self.tau_cmd = np.zeros(3)
+            self.shortfall = np.zeros(3)
+            self.thrust_cmd = np.zeros(len(sc.thrusters))
+            self.az_cmd = self.fleet.azimuth_rad.copy()
+            self.setpoint = np.zeros(3)
+            self.cmd = Commands(setpoint=self.setpoint, tau_cmd=self.tau_cmd,
+                                shortfall=self.shortfall, azimuth_cmd_rad=self.az_cmd,
+                                thrust_cmd_N=self.thrust_cmd)
+        else:
+            for a in (self.tau_cmd, self.shortfall, self.thrust_cmd):
+                a[:] = 0.0
+            self.az_cmd[:] = self.fleet.azimuth_rad
+
+    def _set_shape(self) -> None:
+        self.is_azimuth = np.array([s.kind == "azimuth" for s in self.sc.thrusters])
+        self.hydraulic = np.array([m.hydraulic for m in self.models])
+
+    def _set_allocator(self, allocator: str) -> None:
+        self.allocator = allocator
+        specs = self.sc.thrusters
+        self.alloc = make_allocator(allocator, specs)
+        self.steer = make_allocator("qp", specs) if allocator == "qp-slew" else None
+
+    def _tick_at(self, t_s: float, eps_s: float) -> int:
+        return _first_tick_at(self.clock.time_s, self.h_in, t_s, eps_s)
+
+    def _build_environment(self, kv: int) -> None:
+        """The environment from vessel tick kv on (a new block)."""
+        if self._env_block_s is None:
+            assert self._duration_s is not None
+            length = self._duration_s + self.h_v - kv * self.h_v
+        else:
+            length = self._env_block_s + 2.0 * self.clock.outer_period_s
+        previous = None
+        if self._env_block > 0:
+            old = self.env
+            j = kv - 1 - self._env_start
+            previous = self._current_carry_scale * float(
+                old.current_variation_m_per_s[min(max(j, 0), old.n_samples - 1)])
+            self._current_carry_scale = 1.0
+        self.env: EnvironmentSeries = build_environment(
+            self.weather, self.sc.vessel, max(length, self.h_v), self.h_v, self.seed,
+            start_index=kv, block=self._env_block, current_previous_m_per_s=previous)
+        self._env_start = kv
+        self._env_samples = EnvironmentSamples(
+            wind_speed_m_per_s=self.env.wind_speed_m_per_s,
+            wind_from_n_rad=self.env.wind_from_n_rad,
+            wave_from_n_rad=self.env.wave_from_n_rad, wave_drift_m2=self.env.wave_drift_m2,
+            current_n_m_per_s=self.env.current_n_m_per_s)
+
+    # ------------------------------------------------------------------ actions
+    @property
+    def installed_motors(self) -> dict[str, int]:
+        """Name -> slewing motors installed (0: a tunnel or an ideal azimuth)."""
+        return {m.spec.name: (m.slewing_params.motor.motors_installed
+                              if m.slewing_params is not None else 0) for m in self.models}
+
+    def next_outer_tick(self) -> int:
+        """The tick at which an action scheduled now takes effect: the next outer tick not
+        yet run."""
+        r = self.clock.ratio
+        return -(-self.k // r) * r
+
+    def check(self, a: act.Action) -> None:
+        """Refuse (InputError) an action the present state cannot take."""
+        if isinstance(a, act.LoseMotors):
+            i = self.names.index(a.thruster)
+            healthy = int(self.fleet.healthy_motors[i])
+            if self.models[i].slewing_params is None:
+                raise InputError(f"fault: {a.thruster} has no hydraulic slewing motors "
+                                 f"(thruster set {self.slewing_set or self.thrusters_mode})")
+            if a.motors > healthy:
+                raise InputError(f"fault: {a.thruster} has {healthy} healthy motors, cannot "
+                                 f"lose {a.motors}")
+
+    def schedule(self, a: act.Action, tick: int | None = None, *, check: bool = True) -> int:
+        """Apply ``a`` at ``tick`` (default: the next outer tick); returns the tick. ``check``:
+        refuse it now if the present state cannot take it (it is checked again when it
+        applies, and skipped, noted in :attr:`skipped`, if an earlier action changed that)."""
+        k = self.next_outer_tick() if tick is None else tick
+        if k % self.clock.ratio or k < self.k:
+            raise InputError(f"an action applies at an outer tick not yet run, got tick {k}")
+        if check:
+            self.check(a)
+        self._actions.append((k, a))
+        self._actions.sort(key=lambda ka: ka[0])  # stable: same-tick actions keep their order
+        return k
+
+    def _apply_actions_due(self, k: int) -> None:
+        while self._actions and self._actions[0][0] <= k:
+            _, a = self._actions.pop(0)
+            try:
+                self.check(a)
+            except InputError as exc:  # a state changed by an earlier action of the same tick
+                self.skipped.append((self.clock.time_s(k), str(exc)))
+                continue
+            self._apply(k, a)
+        if self._weather_due:  # one new block for all the weather actions of the tick
+            self._weather_due = False
+            self._env_block += 1
+            self._build_environment(k // self.nv)
+
+    def _apply(self, k: int, a: act.Action) -> None:
+        i = (self.names.index(a.thruster)
+             if isinstance(a, act.LoseMotors | act.LoseThruster | act.Restore) else -1)
+        if isinstance(a, act.SetSetpoint):
+            h = self.setpoint[2] if a.heading_rad is None else a.heading_rad
+            self.operator_setpoint = (a.north_m, a.east_m, float(h))
+        elif isinstance(a, act.SetHeading):
+            n, e = self.setpoint[0], self.setpoint[1]
+            self.operator_setpoint = (float(n), float(e), a.heading_rad)
+        elif isinstance(a, act.SetMode):
+            if a.mode == "dp" and self.mode != "dp":
+                # auto position from joystick: hold where the vessel is now
+                self.operator_setpoint = (float(self.x[0]), float(self.x[1]),
+                                          float(self.x[2]))
+                self.cstate = controller_initial_state(self.x[:3].copy())
+                self.joystick[:] = 0.0  # the stick back to the centre
+            self.mode = a.mode
+        elif isinstance(a, act.Joystick):
+            self.joystick[:] = (a.surge_N, a.sway_N, a.yaw_Nm)
+        elif isinstance(a, act.Weather | act.Squall):
+            self._change_weather(k, a)
+        elif isinstance(a, act.LoseMotors):
+            self._lose_motors(i, a.motors)
+        elif isinstance(a, act.LoseThruster):
+            self.fleet.lose_thruster(i)
+        elif isinstance(a, act.Restore):
+            self.fleet.restore(i)
+            self.lost_motors[a.thruster] = 0
+        elif isinstance(a, act.SetAllocator):
+            self._set_allocator(a.allocator)
+        elif isinstance(a, act.SetThrusters):
+            self._switch_thrusters(a.name)
+        elif isinstance(a, act.Reset):
+            self._start(k, self.clock.time_s(k))
+
+    def _change_weather(self, k: int, a: act.Weather | act.Squall) -> None:
+        """The weather from t_k on (the new environment block is built once, after all the
+        actions of the tick). A squall adds its wind changes (dp.actions.squall_changes). A
+        weather action takes the present weather, folds in the changes already complete (their
+        rotation and scale), carries a change still ramping on with what remains of it, and
+        sets the message's values."""
+        t = self.clock.time_s(k)
+        w = self.weather
+        if isinstance(a, act.Squall):
+            self.weather = replace(w, changes=(*w.changes, *act.squall_changes(t)))
+            self._weather_due = True
+            return
+        folded, carried = [], []
+        for c in w.changes:
+            if c.time_s > t:
+                carried.append(c)
+            elif c.ramp_s == 0.0 or t >= c.time_s + c.ramp_s:
+                folded.append(c)
+            else:  # ramping: the part done folded, the rest ramps on from t
+                f = (t - c.time_s) / c.ramp_s
+                part = 1.0 + (c.scale - 1.0) * f
+                folded.append(replace(c, rotate_rad=c.rotate_rad * f, ramp_s=0.0, scale=part))
+                carried.append(replace(c, time_s=t, rotate_rad=c.rotate_rad * (1.0 - f),
+                                       ramp_s=c.ramp_s * (1.0 - f), scale=c.scale / part))
+        at = np.array([t])
+        r_all, s_all = (float(v[0]) for v in change_profile(
+            [c for c in folded if c.applies_to == "all"], at))
+        r_w, s_w = (float(v[0]) for v in change_profile(folded, at))  # all and wind-only
+        now = replace(w, changes=tuple(carried),
+                      current_speed_m_per_s=s_all * w.current_speed_m_per_s,
+                      current_variation_m_per_s=s_all * w.current_variation_m_per_s,
+                      wind_speed_m_per_s=s_w * w.wind_speed_m_per_s,
+                      significant_wave_height_m=s_all * w.significant_wave_height_m,
+                      current_to_n_rad=shortest_rotation(w.current_to_n_rad + r_all),
+                      wind_from_n_rad=shortest_rotation(w.wind_from_n_rad + r_w),
+                      wave_from_n_rad=shortest_rotation(w.wave_from_n_rad + r_all))
+        self.weather = replace(now, **dict[str, Any](a.values))
+        self._current_carry_scale = s_all  # the current's variation goes on at its scale
+        self._weather_due = True
+
+    def _switch_thrusters(self, name: str) -> None:
+        """Every azimuth to ``name`` (ideal, or a slewing set): the actual azimuths, propeller
+        speeds, availability and lost motors carry over; a hydraulic slewing starts at rest."""
+        mode, sp = ("ideal", None) if name == "ideal" else ("hydraulic", name)
+        old = self.fleet
+        models = [thr.thruster_model(s, mode, sp) for s in self.sc.thrusters]
+        fleet = thr.Fleet.build(models, 0.0)
+        for i, m in enumerate(models):
+            fleet.shaft_speed_fraction[i] = old.shaft_speed_fraction[i]
+            fleet.available[i] = old.available[i]
+            fleet.shaft_speed_cmd[i] = old.shaft_speed_cmd[i]
+            if m.spec.kind != "azimuth":
+                continue
+            az = float(old.azimuth_rad[i])
+            fleet.azimuth_rad[i] = az
+            if m.hydraulic:
+                fleet.slewing[i, 3] = fleet.gear_ratio[i] * az
+                fleet.slewing_command[i, 0] = fleet.slewing[i, 3]
+                k = self.lost_motors[m.spec.name]
+                if k > 0:
+                    fleet.lose_motors(i, min(k, int(fleet.healthy_motors[i])))
+        self.models, self.fleet = models, fleet
+        self.thrusters_mode, self.slewing_set = mode, sp
+        self.arrays = thr.fleet_arrays(fleet, self.decay)
+        self._set_shape()
+
+    def _apply_faults_due(self, t: float) -> None:
+        """Step 1 of the tick order: the scenario's faults due at t_k take effect (``pending``
+        in time order)."""
+        while self.pending and self.pending[0].time_s <= t + 1e-12:
+            f = self.pending.pop(0)
+            i = self.names.index(f.thruster)
+            if f.kind == "thruster-lost":
+                self.fleet.lose_thruster(i)
+            else:
+                self._lose_motors(i, f.motors, t)
+
+    def _lose_motors(self, i: int, motors: int, t: float | None = None) -> None:
+        """``motors`` more motors of thruster i fail: in the ledger, and in its slewing if it
+        has one (an ideal azimuth has none: the loss shows once it is hydraulic again). A
+        scenario fault that finds fewer healthy motors (the operator took some out before)
+        takes the rest, noted in :attr:`skipped`."""
+        name = self.names[i]
+        self.lost_motors[name] += motors
+        if self.models[i].slewing_params is None:
+            return
+        healthy = int(self.fleet.healthy_motors[i])
+        if motors > healthy and t is not None:
+            self.skipped.append((t, f"fault: {name} had {healthy} healthy motors, its "
+                                    f"scenario fault loses {motors}: all are lost"))
+        self.fleet.lose_motors(i, min(motors, healthy))
+
+    # ------------------------------------------------------------------ advance
+    def _next_event(self, k: int, k_stop: int) -> int:
+        r = self.clock.ratio
+        nxt = min(k_stop, (k // r + 1) * r)
+        if self.pending:
+            nxt = min(nxt, max(k + 1, self._tick_at(self.pending[0].time_s, 1e-12)))
+        for ks in self._setpoint_ticks:
+            if ks > k:
+                nxt = min(nxt, ks)
+                break
+        return nxt
+
+    def _setpoint_now(self, t: float) -> None:
+        if self.operator_setpoint is not None:
+            self.setpoint[:] = self.operator_setpoint
+        else:
+            sp = self.sc.setpoint_at(t - self.t0_s)
+            self.setpoint[:] = (sp.north_m, sp.east_m, sp.heading_rad)
+
+    def _event_start(self, k: int) -> None:
+        """Steps 1 and 2 at the event tick k."""
+        t = self.clock.time_s(k)
+        self.rows.make_room(self.recorded, self.recorded + self.clock.ratio // self.nv + 1)
+        self._apply_faults_due(t)
+        if k % self.clock.ratio == 0:
+            self._apply_actions_due(k)
+        self._setpoint_now(t)
+        if k % self.nv == 0:
+            kv = k // self.nv
+            self._record(out=self.rows.rows, row=kv - self.rows.first, k=k,
+                         inner_period_ns=self.clock.inner_period_ns, x=self.x, vk=self.vk,
+                         env=self._env_samples, ke=kv - self._env_start, cmd=self.cmd,
+                         f=self.arrays)
+            self.recorded = kv + 1
+            if not np.all(np.isfinite(self.x)):
+                raise _diverged(t, self.x)
+
+    def advance(self, k_stop: int, progress: Callable[[float], None] | None = None,
+                report_every: int = 0) -> None:
+        """Run the ticks self.k <= k < k_stop (steps 1-5 at each)."""
+        while self.k < k_stop:
+            k = self.k
+            self._event_start(k)
+            if self.clock.outer_due(k):
+                if self._env_block_s is not None and (
+                        k // self.nv + self.clock.ratio // self.nv + 1
+                        >= self._env_start + self.env.n_samples):
+                    self._env_block += 1
+                    self._build_environment(k // self.nv)
+                self._outer(k)
+                if progress is not None and report_every and k % report_every < self.clock.ratio:
+                    progress(self.clock.time_s(k))
+            k_next = self._next_event(k, k_stop)
+            bad = self._segment(k_start=k, k_stop=k_next, vessel_ratio=self.nv,
+                                inner_period_ns=self.clock.inner_period_ns, x=self.x,
+                                vk=self.vk, env=self._env_samples, env_offset=self._env_start,
+                                cmd=self.cmd, fleet=self.arrays, out=self.rows.rows,
+                                out_offset=self.rows.first)
+            if bad >= 0:
+                raise _diverged(self.clock.time_s(bad), self.x, self.fleet, self.names)
+            self.recorded = max(self.recorded, (k_next - 1) // self.nv + 1)
+            self.k = k_next
+
+    def finish(self) -> None:
+        """Steps 1 and 2 at the last tick (its row), and every row handed on."""
+        self._event_start(self.k)
+        self.rows.finish(self.recorded)
+
+    def flush(self) -> None:
+        """Every row recorded so far handed on (a live run that stops between ticks)."""
+        self.rows.finish(self.recorded)
+
+    def latest_row(self) -> np.ndarray:
+        """The last recorded row (dp.kernels.column_names order, SI)."""
+        return self.rows.latest(self.recorded)
+
+    def _outer(self, k: int) -> None:
+        """Step 3: DP controller (or joystick), allocation, slewing outer loops."""
+        sc, x = self.sc, self.x
+        nv = self.nv
+        if self.mode == "joystick":
+            self.tau_cmd[:] = self.joystick
+        else:
+            eta, nu = x[:3].copy(), x[3:].copy()
+            eta_m, nu_m = add_measurement_noise(eta, nu, self.noise_rng,
+                                                sc.position_noise_std_m,
+                                                sc.heading_noise_std_rad)
+            ff = np.zeros(3)
+            if sc.controller.wind_feedforward:
+                ke = k // nv - self._env_start
+                ws, wd = self.env.wind_speed_m_per_s[ke], self.env.wind_from_n_rad[ke]
+                ff = wind_forces_b(float(ws), float(wd), eta_m, nu_m, sc.vessel)
+            self.cstate, tau = dp_update(self.cstate, eta_m, nu_m, self.setpoint.copy(), ff,
+                                         sc.outer_period_s, self.gains, sc.controller)
+            self.tau_cmd[:] = tau
+        self._allocate()
+
+    def _allocate(self) -> None:
+        specs, fleet, models = self.sc.thrusters, self.fleet, self.models
+        hydraulic, windows = self.hydraulic, self.windows
+        avail = fleet.available > 0.5
+        az_now = fleet.azimuth_rad.copy()
+        # each hydraulic azimuth's reachable window this period (slewing.reach), handed to
+        # the allocation as a centre and a half-width; ideal azimuths turn at once
+        self._windows_of(f=self.arrays, n_ticks=self.clock.ratio, inner_period_s=self.h_in,
+                         out=windows)
+        centre = np.where(hydraulic, az_now + 0.5 * (windows[:, 0] + windows[:, 1]), az_now)
+        limits = np.where(hydraulic, 0.5 * (windows[:, 1] - windows[:, 0]),
+                          np.where(self.is_azimuth, IDEAL_WINDOW_RAD, 0.0))
+        up = {n: bool(v) for n, v in zip(self.names, avail, strict=True)}
+        for i in (j for j, h in enumerate(hydraulic) if h):
+            secs = active_sectors(specs[i], up)
+            if any(in_sector(float(centre[i]), sec) for sec in secs) and not any(
+                    in_sector(float(az_now[i]), sec) for sec in secs):
+                # a centre inside a sector the thruster is not in would make qp-slew's
+                # wedge look for a way out of it: keep the actual azimuth and the narrower
+                # side of the window, symmetric
+                centre[i] = az_now[i]
+                limits[i] = max(0.0, min(-windows[i, 0], windows[i, 1]))
+        # (pinv and qp take no limits: they get the actual azimuths)
+        steer = self.steer
+        res = self.alloc.allocate(self.tau_cmd, centre if steer is not None else az_now, avail,
+                                  limits)
+        self.thrust_cmd[:] = res.thrust_N
+        alloc_az = np.asarray(res.azimuth_rad, dtype=float)
+        # qp-slew plans the thrust with the directions the thrusters can have this period,
+        # and steers each hydraulic azimuth to where the unconstrained qp wants it, so that
+        # the slewing loop turns at its own speed (docs/dp.md); with every allocator a
+        # hydraulic azimuth is steered clear of the sectors in force (steering_target)
+        want = alloc_az if steer is None else steer.allocate(self.tau_cmd, az_now, avail,
+                                                             limits).azimuth_rad
+        self.az_cmd[:] = [steering_target(m, float(w), float(a), float(c), up)
+                          for m, w, a, c in zip(models, want, alloc_az, az_now, strict=True)]
+        self.shortfall[:] = res.shortfall_b
+        for i, m in enumerate(models):
+            # a hydraulic azimuth inside an active sector (entered while the sector was
+            # lapsed, or by overshoot) keeps no thrust there
+            if m.hydraulic and any(in_sector(float(az_now[i]), sec)
+                                   for sec in active_sectors(m.spec, up)):
+                self.thrust_cmd[i] = 0.0
+        shaft_cmd = np.array([thr.shaft_speed_command(s, float(tc))
+                              for s, tc in zip(specs, self.thrust_cmd, strict=True)])
+        fleet.outer_step(self.az_cmd, shaft_cmd)
+
+    # ------------------------------------------------------------------ reading
+    def environment_now(self) -> dict[str, float]:
+        """The environment at the present vessel tick (SI) and the weather's parameters."""
+        ke = min(self.k // self.nv - self._env_start, self.env.n_samples - 1)
+        e, w = self.env, self.weather
+        cur = e.current_n_m_per_s[ke]
+        return {
+            "wind_speed_m_per_s": float(e.wind_speed_m_per_s[ke]),
+            "wind_from_n_rad": float(e.wind_from_n_rad[ke]),
+            "current_speed_m_per_s": float(math.hypot(cur[0], cur[1])),
+            "current_to_n_rad": float(math.atan2(cur[1], cur[0])),
+            "significant_wave_height_m": float(w.significant_wave_height_m * e.scale[ke]),
+            "peak_period_s": float(w.peak_period_s),
+            "wave_from_n_rad": float(e.wave_from_n_rad[ke]),
+            "rotation_rad": float(e.rotation_rad[ke]),
+        }
+
+
+__all__ = ["IDEAL_WINDOW_RAD", "LIVE_ENVIRONMENT_BLOCK_S", "SECTOR_CLEARANCE_RAD", "DPEngine",
+           "EnvironmentParams", "RowBuffer", "RowSink", "steering_target"]

@@ -1,0 +1,147 @@
+"""The console in a real browser: ``azimuthsim serve`` started on a free loopback port, the page
+driven by headless Chromium (the distribution's ``chromium`` package, through Playwright):
+it loads with no console errors, the drawn vessel follows the simulation, a setpoint typed on
+the page moves the vessel, a fault button changes that thruster's panel within one outer
+period and a frame, and a screenshot is not blank. Then Ctrl-C stops the server cleanly, its
+recording replays bit for bit (docs/console.md).
+
+Without Chromium the tests are skipped, except under CI (``CI`` set), where .ci/run installs
+it and a missing browser is a failure."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("starlette")
+CHROMIUM = os.environ.get("AZIMUTHSIM_CHROMIUM") or shutil.which("chromium") or shutil.which(
+    "chromium-browser")
+if CHROMIUM is None or pytest.importorskip("playwright") is None:
+    if os.environ.get("CI"):
+        raise RuntimeError("the browser tests need Chromium: apt-get install chromium")
+    pytest.skip("no Chromium (apt-get install chromium)", allow_module_level=True)
+
+from playwright.sync_api import Page, sync_playwright  # noqa: E402
+from websockets.sync.client import connect  # noqa: E402
+
+EXE = str(Path(sys.executable).with_name("azimuthsim"))
+AZ = "AZ1-port"
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory: pytest.TempPathFactory
+           ) -> Iterator[tuple[str, Path, subprocess.Popen]]:
+    record = tmp_path_factory.mktemp("console") / "rec"
+    proc = subprocess.Popen([EXE, "serve", "--port", "0", "--speed", "1", "--record",
+                             str(record)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    assert proc.stdout is not None
+    line = proc.stdout.readline()  # the URL, once the page can be served
+    assert line.startswith("azimuthsim console: http://127.0.0.1:"), line
+    url = line.split()[2]
+    yield url, record, proc
+    if proc.poll() is None:
+        proc.kill()
+
+
+def latest_state(url: str) -> dict:
+    with connect(url.replace("http", "ws") + "ws") as ws:
+        while True:
+            m = json.loads(ws.recv(timeout=10))
+            if m["type"] == "state":
+                return m
+
+
+def send(url: str, message: dict) -> dict:
+    with connect(url.replace("http", "ws") + "ws") as ws:
+        ws.send(json.dumps(message))
+        while True:
+            m = json.loads(ws.recv(timeout=10))
+            if m["type"] in ("ack", "error"):
+                return m
+
+
+def drawn(page: Page) -> tuple[float, float]:
+    v = page.locator("#vessel")
+    return float(v.get_attribute("data-north-m") or "nan"), float(
+        v.get_attribute("data-east-m") or "nan")
+
+
+def test_console_in_chromium(server: tuple[str, Path, subprocess.Popen], tmp_path: Path
+                             ) -> None:
+    url, record, proc = server
+    errors: list[str] = []
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
+        page = browser.new_page(viewport={"width": 1400, "height": 900})
+        page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.goto(url)
+        page.wait_for_function(
+            "document.querySelector('#vessel').getAttribute('data-north-m') !== ''",
+            timeout=15_000)
+        page.wait_for_selector(f".thruster-panel[data-name='{AZ}']")
+
+        # the drawn vessel follows the simulation: a setpoint 15 m north typed on the page
+        assert send(url, {"type": "speed", "speed": 20})["type"] == "ack"
+        n0, _ = drawn(page)
+        page.fill("#sp-north", "15")
+        page.fill("#sp-east", "0")
+        page.fill("#sp-heading", "0")
+        page.click("#sp-apply")
+        deadline = time.monotonic() + 20.0
+        while drawn(page)[0] < n0 + 3.0 and time.monotonic() < deadline:
+            time.sleep(0.2)
+        n1, _e1 = drawn(page)
+        assert n1 >= n0 + 3.0, (n0, n1)  # the vessel moved north on the map
+        s = latest_state(url)
+        assert s["setpoint"]["north_m"] == 15.0
+        # what the page draws is what the server streams (within a second of motion at x20)
+        assert abs(drawn(page)[0] - s["north_m"]) < 20 * 0.35 * 1.0
+
+        # a fault button changes the panel within one outer period and a frame (x1)
+        assert send(url, {"type": "speed", "speed": 1})["type"] == "ack"
+        time.sleep(1.0)
+        panel = page.locator(f".thruster-panel[data-name='{AZ}']")
+        badge = panel.locator(".availability")
+        assert badge.get_attribute("data-available") == "true"
+        t_click = time.monotonic()
+        panel.locator("[data-action='lose-thruster']").click()
+        page.wait_for_selector(f".thruster-panel[data-name='{AZ}'] "
+                               ".availability[data-available='false']", timeout=5_000)
+        latency = time.monotonic() - t_click
+        assert latency <= 1.0 + 0.1 + 0.4, latency  # outer period + frame + the browser
+        panel.locator("[data-action='restore']").click()
+        page.wait_for_selector(f".thruster-panel[data-name='{AZ}'] "
+                               ".availability[data-available='true']", timeout=5_000)
+
+        shot = tmp_path / "console.png"
+        page.screenshot(path=str(shot))
+        browser.close()
+    import matplotlib.image as mpimg
+
+    img = mpimg.imread(shot)[..., :3]
+    assert img.shape[0] >= 800 and img.shape[1] >= 1300
+    assert float(np.std(img)) > 0.05  # not blank
+    assert len(np.unique((img * 15).astype(int).reshape(-1, 3), axis=0)) > 20  # drawn, coloured
+    assert errors == []
+
+    # Ctrl-C stops it cleanly; the recording holds the page's controls and replays bit for bit
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err
+    assert "recorded" in out and (record / "actions.parquet").is_file()
+    rep = subprocess.run([EXE, "dp", "--replay", str(record), "--out", str(tmp_path / "rep"),
+                          "--no-plots"], capture_output=True, text=True, timeout=300)
+    assert rep.returncode == 0, rep.stderr
+    assert "bit for bit" in rep.stdout
