@@ -46,6 +46,17 @@ BAD = [
     (["serve", "--slewing-params", "fs3510-imaginary"], "fs3510-imaginary"),
     (["serve", "--seed", "-3", "--port", "0"], "seed"),
     (["serve", "--record", "afile", "--port", "0"], "--record"),
+    (["serve", "--record", "/proc/azs/rec", "--port", "0"], "/proc"),
+    (["serve", "--speed", "abc"], "--speed"),
+    (["serve", "--speed", "-1e308"], "--speed"),
+    (["serve", "--speed", "inf"], "--speed"),
+    (["serve", "--port", "abc"], "--port"),
+    (["serve", "--port", "2.5"], "--port"),
+    (["serve", "--port", "99999999999999999999"], "--port"),
+    (["serve", "--seed", "abc"], "--seed"),
+    (["serve", "--scenario", "empty.toml"], "empty.toml"),
+    (["dp", "--replay", "empty", "--out", "o", "--format", "bogus"], "--format"),
+    (["dp", "--replay", "empty", "--out", "o", "--metrics-start-s", "nan"], "--metrics-start-s"),
     (["dp", "--out", "o"], "--scenario"),
     (["dp", "--replay", "nowhere", "--out", "o"], "not a folder"),
     (["dp", "--replay", "empty", "--out", "o"], "missing"),
@@ -58,6 +69,7 @@ BAD = [
 def test_bad_input_is_one_line_and_exit_2(tmp_path: Path, args: list[str], says: str) -> None:
     (tmp_path / "afile").write_text("x")
     (tmp_path / "empty").mkdir()
+    (tmp_path / "empty.toml").write_text("")
     before = sorted(p.name for p in tmp_path.iterdir())
     r = run(args, tmp_path)
     assert r.returncode == 2, (r.stdout, r.stderr)

@@ -492,6 +492,15 @@ def _check_dp_args(duration_s: float | None, out: Path, slewing_params: str | No
         load_params(slewing_params)
 
 
+ThrustersOpt = Annotated[
+    str, typer.Option("--thrusters", help="ideal (turn instantly) or hydraulic (the console: "
+                      "at the start; the page switches them).")
+]
+AllocatorOpt = Annotated[
+    str, typer.Option("--allocator", help="Thrust allocation: pinv, qp or qp-slew (the "
+                      "console: at the start).")
+]
+
 DP_KERNELS = ("dp_segment", "fleet_slew_windows", "record_event_row")
 """The compiled kernels a DP run calls (the compile notice counts only these)."""
 
@@ -513,12 +522,8 @@ ReplayOpt = Annotated[
 def dp(
     out: Annotated[Path, typer.Option("--out", help="Directory for the results.")],
     scenario: DpScenarioOpt = None,
-    thrusters: Annotated[
-        str, typer.Option("--thrusters", help="ideal (turn instantly) or hydraulic.")
-    ] = "hydraulic",
-    allocator: Annotated[
-        str, typer.Option("--allocator", help="Thrust allocation: pinv, qp or qp-slew.")
-    ] = "qp-slew",
+    thrusters: ThrustersOpt = "hydraulic",
+    allocator: AllocatorOpt = "qp-slew",
     duration_s: DpDurationOpt = None,
     seed: SeedOpt = None,
     engine: Annotated[
@@ -625,12 +630,8 @@ def serve(
     record: Annotated[Path | None, typer.Option(
         "--record", help="Record the run (series, every control) into this folder when the "
         "server stops; azimuthsim dp --replay DIR replays it.")] = None,
-    thrusters: Annotated[
-        str, typer.Option("--thrusters", help="ideal or hydraulic (at the start).")
-    ] = "hydraulic",
-    allocator: Annotated[
-        str, typer.Option("--allocator", help="pinv, qp or qp-slew (at the start).")
-    ] = "qp-slew",
+    thrusters: ThrustersOpt = "hydraulic",
+    allocator: AllocatorOpt = "qp-slew",
     slewing_params: SlewingParamsOpt = None,
     seed: SeedOpt = None,
 ) -> None:
