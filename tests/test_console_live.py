@@ -256,3 +256,27 @@ def test_a_scenario_motors_fault_on_ideal_thrusters_runs() -> None:
     sc = replace(sc, faults=tuple(replace(f, time_s=2.0) for f in sc.faults))
     run = simulate_dp(sc, thrusters="ideal", allocator="pinv", duration_s=5.0)
     assert np.all(np.isfinite(run.columns["north_m"]))
+
+
+def test_squalls_do_not_stack_and_the_wind_stays_in_range() -> None:
+    """A second squall while one blows, or a weather control that would fold the wind beyond
+    80 m/s, gets an error and changes nothing; the means follow the squall."""
+    s = LiveSession(SC, speed=10.0)
+    s.tick(0.0)
+    wall, replies = run_for(s, 0.0, 45.0, controls={3.0: {"type": "squall"}})
+    assert replies[0]["type"] == "ack"
+    assert s.control({"type": "squall"})["type"] == "error"
+    means = s.state()["environment"]["means"]
+    assert means["wind_speed_m_per_s"] == pytest.approx(12.0 * 1.7)  # the squall's hold
+    assert means["wind_from_deg"] == pytest.approx(30.0 + 45.0)
+    r = s.control({"type": "weather", "wind_speed_m_per_s": 79.0})
+    assert r["type"] == "ack"  # 79 m/s now is allowed: it is the mean until the decay...
+    run_for(s, wall, 50.0)
+    assert s.engine.weather.wind_speed_m_per_s == 79.0
+    # ...and the decay divides it by 1.7 later (the squall's rest carried on)
+    wall, _ = run_for(s, wall, 460.0)
+    assert s.state()["environment"]["means"]["wind_speed_m_per_s"] == pytest.approx(79.0 / 1.7)
+    assert s.control({"type": "weather", "wind_speed_m_per_s": 60.0})["type"] == "ack"
+    run_for(s, wall, 462.0)
+    r = s.control({"type": "squall"})  # 60 m/s x 1.7 = 102 m/s: refused
+    assert r["type"] == "error" and "at most 80" in r["message"], r

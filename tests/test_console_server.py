@@ -172,3 +172,18 @@ def test_a_failing_simulation_tells_the_pages_and_stops() -> None:
     assert failed is not None and "diverged" in failed and stopped
     assert any("the simulation stopped" in json.loads(g)["message"] for g in got
                if json.loads(g)["type"] == "error")
+
+
+def test_origin_and_host_rules() -> None:
+    from azimuthsim.console.server import LOOPBACK_NAMES, same_origin
+
+    assert same_origin(None, "127.0.0.1:8050", LOOPBACK_NAMES)  # a script, no Origin
+    assert same_origin("http://127.0.0.1:8050", "127.0.0.1:8050", LOOPBACK_NAMES)
+    assert same_origin("http://localhost:8050", "localhost:8050", LOOPBACK_NAMES)
+    assert same_origin("http://[::1]:8050", "[::1]:8050", LOOPBACK_NAMES)
+    assert not same_origin("https://evil.example", "127.0.0.1:8050", LOOPBACK_NAMES)
+    assert not same_origin("http://127.0.0.1:9999", "127.0.0.1:8050", LOOPBACK_NAMES)
+    # DNS rebinding: a foreign name resolved to the loopback address, Origin and Host agreeing
+    assert not same_origin("http://evil.example:8050", "evil.example:8050", LOOPBACK_NAMES)
+    assert not same_origin(None, "evil.example:8050", LOOPBACK_NAMES)
+    assert same_origin("http://evil.example:8050", "evil.example:8050", None)  # not loopback

@@ -41,7 +41,7 @@ def run_console(scenario: str, *, host: str = "127.0.0.1", port: int = 8050,
     """Serve the console until Ctrl-C; with ``record``, the run's recording is written there
     (all or nothing) when the server stops."""
     require_extra("console", "azimuthsim serve")
-    from azimuthsim.console.server import bind, create_app, serve
+    from azimuthsim.console.server import LOOPBACK_NAMES, bind, create_app, serve
 
     check_speed(speed)
     check_address(host, port)
@@ -64,12 +64,13 @@ def run_console(scenario: str, *, host: str = "127.0.0.1", port: int = 8050,
         session = LiveSession(sc, thrusters=thrusters, allocator=allocator,
                               slewing_params=slewing_params, engine=engine, seed=seed,
                               speed=speed, recorder=recorder)
-        app = create_app(session)
         name = sock.getsockname()
+        loopback = ipaddress.ip_address(name[0]).is_loopback
+        app = create_app(session, host_names=LOOPBACK_NAMES if loopback else None)
         shown = f"[{name[0]}]" if ":" in name[0] else name[0]
         echo(f"azimuthsim console: http://{shown}:{name[1]}/ ({sc.name}, x{session.speed:g}; "
              "Ctrl-C stops)")
-        if not ipaddress.ip_address(name[0]).is_loopback:
+        if not loopback:
             warn(f"azimuthsim: warning: listening on {name[0]}: anyone who can reach this "
                  "machine can watch and drive the simulation")
         serve(app, sock)

@@ -31,7 +31,7 @@ from azimuthsim.dp.layout import active_sectors
 from azimuthsim.dp.scenario import DPScenario
 from azimuthsim.dp.simulator import ALLOCATORS, run_options
 from azimuthsim.dp.vessel import hull_outline_m
-from azimuthsim.errors import InputError
+from azimuthsim.errors import InputError, ParameterError
 from azimuthsim.params import reference_names
 
 SPEED_RANGE = (0.1, 50.0)
@@ -214,7 +214,10 @@ class LiveSession:
 
         self.seq += 1
         env = e.environment_now()
-        w = e.weather
+        try:
+            w = e.present_weather()
+        except ParameterError:  # folded beyond the parameters' ranges: the base values
+            w = e.weather
         up = {n: bool(v > 0.5) for n, v in zip(e.names, e.fleet.available, strict=True)}
         thrusters = []
         for i, s in enumerate(self.sc.thrusters):
@@ -283,7 +286,7 @@ class LiveSession:
 
     def skipped_since(self, n: int) -> list[str]:
         """The engine's notes of actions it could not apply, from the n-th on."""
-        return [f"t = {t:g} s: {why}" for t, why in self.engine.skipped[n:]]
+        return [f"at t = {t:g} s: {why}" for t, why in self.engine.skipped[n:]]
 
     def thruster_set(self) -> str:
         """ideal, or the slewing set of the hydraulic azimuths (the layout's if not chosen)."""

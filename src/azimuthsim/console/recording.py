@@ -156,7 +156,7 @@ def _check_meta(folder: Path, meta: Any) -> None:
         if isinstance(v, bool) or not isinstance(v, types):
             raise InputError(f"--replay {folder}: {RECORDING} has no valid {key!r} "
                              f"(got {v!r})")
-    if meta["ticks"] < 1 or meta["seed"] < 0 or not meta["environment_block_s"] > 0:
+    if meta["ticks"] < 1 or meta["seed"] < 0 or not 0 < meta["environment_block_s"] <= 1e7:
         raise InputError(f"--replay {folder}: {RECORDING} has an out-of-range tick count, "
                          "seed or environment block")
     sp = meta.get("slewing_params")

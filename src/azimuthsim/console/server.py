@@ -124,7 +124,7 @@ class Hub:
         t0 = self._clock()
         self.session.tick(t0)
         for note in self.session.skipped_since(self._skipped):
-            self.broadcast({"type": "error", "message": f"control not applied at {note}"})
+            self.broadcast({"type": "error", "message": note})
             self._skipped += 1
         frame = json.dumps(self.session.state())
         for c in list(self.clients):
@@ -156,8 +156,9 @@ class Hub:
             await asyncio.sleep(delay)
 
 
-def create_app(session: LiveSession, on_stop: Callable[[], None] | None = None) -> Any:
-    """The ASGI application serving ``session``."""
+def create_app(session: LiveSession, on_stop: Callable[[], None] | None = None,
+               host_names: tuple[str, ...] | None = None) -> Any:
+    """The ASGI application serving ``session``; ``host_names``: as :func:`same_origin`."""
     from starlette.applications import Starlette
     from starlette.responses import FileResponse
     from starlette.routing import Mount, Route, WebSocketRoute
@@ -177,7 +178,8 @@ def create_app(session: LiveSession, on_stop: Callable[[], None] | None = None) 
         return FileResponse(static / "index.html", headers={"Cache-Control": "no-store"})
 
     async def ws_endpoint(websocket: WebSocket) -> None:
-        if not same_origin(websocket.headers.get("origin"), websocket.headers.get("host")):
+        if not same_origin(websocket.headers.get("origin"), websocket.headers.get("host"),
+                           host_names):
             # a page of another site in the user's browser must not drive the simulation
             await websocket.close(code=1008)
             return
@@ -237,13 +239,24 @@ def create_app(session: LiveSession, on_stop: Callable[[], None] | None = None) 
     return app
 
 
-def same_origin(origin: str | None, host: str | None) -> bool:
+LOOPBACK_NAMES = ("127.0.0.1", "localhost", "[::1]")
+
+
+def same_origin(origin: str | None, host: str | None,
+                host_names: tuple[str, ...] | None = None) -> bool:
     """A WebSocket from the page this server served (or from a client that sends no Origin,
-    a script), not from a page of another site: the Origin's host and port are the Host's."""
-    if origin is None:
-        return True
+    a script), not from a page of another site: the Origin's host and port are the Host's.
+    ``host_names``: the names the Host may have (a server on a loopback address: the loopback
+    names, so that a site whose name is made to resolve to 127.0.0.1, DNS rebinding, is
+    refused too); None: any."""
     from urllib.parse import urlsplit
 
+    if host_names is not None:
+        name = (host or "").rsplit(":", 1)[0] if not (host or "").endswith("]") else host
+        if name not in host_names:
+            return False
+    if origin is None:
+        return True
     try:
         parts = urlsplit(origin)
     except ValueError:

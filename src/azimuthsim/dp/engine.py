@@ -74,7 +74,7 @@ from azimuthsim.dp.kernels import (
 from azimuthsim.dp.layout import active_sectors, in_sector
 from azimuthsim.dp.scenario import DPScenario
 from azimuthsim.dp.vessel import linear_damping, mass_matrix
-from azimuthsim.errors import DivergenceError, InputError
+from azimuthsim.errors import DivergenceError, InputError, ParameterError
 from azimuthsim.slewing.azimuth_optimizer import shortest_rotation
 
 SECTOR_CLEARANCE_RAD = math.radians(2.0)
@@ -84,6 +84,9 @@ the slewing loop's overshoot and tracking error do not carry the thrust into the
 
 IDEAL_WINDOW_RAD = math.pi
 """Half-width of the window of an ideal azimuth (it turns at once)."""
+
+MAX_WIND_M_PER_S = 80.0
+"""The highest mean wind a weather control or a squall may bring (EnvironmentParams' range)."""
 
 LIVE_ENVIRONMENT_BLOCK_S = 3600.0
 """Length of the environment's blocks in a run of unknown length (the live console, and the
@@ -143,6 +146,39 @@ class RowBuffer:
         """The last recorded row (``done`` rows recorded, at least one)."""
         row: np.ndarray = self.rows[done - 1 - self.first]
         return row
+
+
+def folded_weather(w: EnvironmentParams, t: float) -> tuple[EnvironmentParams, float]:
+    """The weather at t as parameters: the changes already complete folded in (their rotation
+    and scale), a change still ramping split into the part done (folded) and the rest (ramping
+    on from t), the later ones kept; and the scale folded into the current's. The one rule for
+    a weather control (the present weather it starts from) and for the means the console
+    shows. ParameterError if the folded values leave the parameters' ranges."""
+    folded, carried = [], []
+    for c in w.changes:
+        if c.time_s > t:
+            carried.append(c)
+        elif c.ramp_s == 0.0 or t >= c.time_s + c.ramp_s:
+            folded.append(c)
+        else:  # ramping: the part done folded, the rest ramps on from t
+            f = (t - c.time_s) / c.ramp_s
+            part = 1.0 + (c.scale - 1.0) * f
+            folded.append(replace(c, rotate_rad=c.rotate_rad * f, ramp_s=0.0, scale=part))
+            carried.append(replace(c, time_s=t, rotate_rad=c.rotate_rad * (1.0 - f),
+                                   ramp_s=c.ramp_s * (1.0 - f), scale=c.scale / part))
+    at = np.array([t])
+    r_all, s_all = (float(v[0]) for v in change_profile(
+        [c for c in folded if c.applies_to == "all"], at))
+    r_w, s_w = (float(v[0]) for v in change_profile(folded, at))  # all and wind-only
+    now = replace(w, changes=tuple(carried),
+                  current_speed_m_per_s=s_all * w.current_speed_m_per_s,
+                  current_variation_m_per_s=s_all * w.current_variation_m_per_s,
+                  wind_speed_m_per_s=s_w * w.wind_speed_m_per_s,
+                  significant_wave_height_m=s_all * w.significant_wave_height_m,
+                  current_to_n_rad=shortest_rotation(w.current_to_n_rad + r_all),
+                  wind_from_n_rad=shortest_rotation(w.wind_from_n_rad + r_w),
+                  wave_from_n_rad=shortest_rotation(w.wave_from_n_rad + r_all))
+    return now, s_all
 
 
 def _first_tick_at(tick_of: Callable[[int], float], inner_period_s: float, t_s: float,
@@ -262,7 +298,9 @@ class DPEngine:
         self._env_start = 0
         self._weather_due = False
         self._current_carry_scale = 1.0
-        self.skipped: list[tuple[float, str]] = []  # (time, why) of actions that could not apply
+        # (time, what) of actions that could not apply when due, and of scenario faults that
+        # found fewer motors than they lose: what the console tells every page
+        self.skipped: list[tuple[float, str]] = []
         self._start(0, 0.0)
 
     # ------------------------------------------------------------------ state
@@ -368,8 +406,30 @@ class DPEngine:
         r = self.clock.ratio
         return -(-self.k // r) * r
 
-    def check(self, a: act.Action) -> None:
-        """Refuse (InputError) an action the present state cannot take."""
+    def check(self, a: act.Action, k: int | None = None) -> None:
+        """Refuse (InputError) an action the present state cannot take (applying at tick k,
+        default the next outer tick): motors it cannot lose; a weather control or a squall
+        that would take the weather out of the ranges of a scenario's (a squall while one
+        blows, a wind beyond 80 m/s once folded)."""
+        if isinstance(a, act.Weather | act.Squall):
+            t = self.clock.time_s(self.next_outer_tick() if k is None else k)
+            if isinstance(a, act.Squall) and any(
+                    c.applies_to == "wind" and t < c.time_s + c.ramp_s
+                    for c in self.weather.changes):
+                raise InputError("squall: a squall is blowing already (one at a time)")
+            try:
+                w = self._weather_after(t, a)
+                # the mean wind's highest value under the changes (piecewise linear between
+                # their ends): within the scenario files' range
+                ends = [t, *(x for c in w.changes for x in (c.time_s, c.time_s + c.ramp_s))]
+                peak = w.wind_speed_m_per_s * float(np.max(change_profile(
+                    w.changes, np.array(ends))[1]))
+                if peak > MAX_WIND_M_PER_S:
+                    raise ParameterError(f"the mean wind would reach {peak:.3g} m/s (at most "
+                                         f"{MAX_WIND_M_PER_S:g})")
+            except ParameterError as exc:
+                raise InputError(f"{'squall' if isinstance(a, act.Squall) else 'weather'}: "
+                                 f"{exc}") from None
         if isinstance(a, act.LoseMotors):
             i = self.names.index(a.thruster)
             healthy = int(self.fleet.healthy_motors[i])
@@ -397,9 +457,9 @@ class DPEngine:
         while self._actions and self._actions[0][0] <= k:
             _, a = self._actions.pop(0)
             try:
-                self.check(a)
+                self.check(a, k)
             except InputError as exc:  # a state changed by an earlier action of the same tick
-                self.skipped.append((self.clock.time_s(k), str(exc)))
+                self.skipped.append((self.clock.time_s(k), f"control not applied: {exc}"))
                 continue
             self._apply(k, a)
         if self._weather_due:  # one new block for all the weather actions of the tick
@@ -443,44 +503,28 @@ class DPEngine:
             self._start(k, self.clock.time_s(k))
 
     def _change_weather(self, k: int, a: act.Weather | act.Squall) -> None:
-        """The weather from t_k on (the new environment block is built once, after all the
-        actions of the tick). A squall adds its wind changes (dp.actions.squall_changes). A
-        weather action takes the present weather, folds in the changes already complete (their
-        rotation and scale), carries a change still ramping on with what remains of it, and
-        sets the message's values."""
+        """The weather from t_k on (:meth:`_weather_after`; the new environment block is built
+        once, after all the actions of the tick)."""
         t = self.clock.time_s(k)
-        w = self.weather
-        if isinstance(a, act.Squall):
-            self.weather = replace(w, changes=(*w.changes, *act.squall_changes(t)))
-            self._weather_due = True
-            return
-        folded, carried = [], []
-        for c in w.changes:
-            if c.time_s > t:
-                carried.append(c)
-            elif c.ramp_s == 0.0 or t >= c.time_s + c.ramp_s:
-                folded.append(c)
-            else:  # ramping: the part done folded, the rest ramps on from t
-                f = (t - c.time_s) / c.ramp_s
-                part = 1.0 + (c.scale - 1.0) * f
-                folded.append(replace(c, rotate_rad=c.rotate_rad * f, ramp_s=0.0, scale=part))
-                carried.append(replace(c, time_s=t, rotate_rad=c.rotate_rad * (1.0 - f),
-                                       ramp_s=c.ramp_s * (1.0 - f), scale=c.scale / part))
-        at = np.array([t])
-        r_all, s_all = (float(v[0]) for v in change_profile(
-            [c for c in folded if c.applies_to == "all"], at))
-        r_w, s_w = (float(v[0]) for v in change_profile(folded, at))  # all and wind-only
-        now = replace(w, changes=tuple(carried),
-                      current_speed_m_per_s=s_all * w.current_speed_m_per_s,
-                      current_variation_m_per_s=s_all * w.current_variation_m_per_s,
-                      wind_speed_m_per_s=s_w * w.wind_speed_m_per_s,
-                      significant_wave_height_m=s_all * w.significant_wave_height_m,
-                      current_to_n_rad=shortest_rotation(w.current_to_n_rad + r_all),
-                      wind_from_n_rad=shortest_rotation(w.wind_from_n_rad + r_w),
-                      wave_from_n_rad=shortest_rotation(w.wave_from_n_rad + r_all))
-        self.weather = replace(now, **dict[str, Any](a.values))
-        self._current_carry_scale = s_all  # the current's variation goes on at its scale
+        if isinstance(a, act.Weather):
+            # the current's variation goes on at the scale folded into its parameters
+            self._current_carry_scale = folded_weather(self.weather, t)[1]
+        self.weather = self._weather_after(t, a)
         self._weather_due = True
+
+    def _weather_after(self, t: float, a: act.Weather | act.Squall) -> EnvironmentParams:
+        """The weather a squall or a weather control at t makes. A squall adds its wind
+        changes (dp.actions.squall_changes); a weather control sets its values on the present
+        weather (:func:`folded_weather`). ParameterError if out of range."""
+        if isinstance(a, act.Squall):
+            return replace(self.weather, changes=(*self.weather.changes,
+                                                  *act.squall_changes(t)))
+        return replace(folded_weather(self.weather, t)[0], **dict[str, Any](a.values))
+
+    def present_weather(self) -> EnvironmentParams:
+        """The weather's parameters as they are now (:func:`folded_weather` at the present
+        tick): what the console shows as the means."""
+        return folded_weather(self.weather, self.clock.time_s(self.k))[0]
 
     def _switch_thrusters(self, name: str) -> None:
         """Every azimuth to ``name`` (ideal, or a slewing set): the actual azimuths, propeller
@@ -530,8 +574,8 @@ class DPEngine:
             return
         healthy = int(self.fleet.healthy_motors[i])
         if motors > healthy and t is not None:
-            self.skipped.append((t, f"fault: {name} had {healthy} healthy motors, its "
-                                    f"scenario fault loses {motors}: all are lost"))
+            self.skipped.append((t, f"scenario fault: {name} had {healthy} healthy motors, "
+                                    f"the fault loses {motors}: all are lost"))
         self.fleet.lose_motors(i, min(motors, healthy))
 
     # ------------------------------------------------------------------ advance

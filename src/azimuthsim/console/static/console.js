@@ -680,6 +680,11 @@ ${arrow(vf === null ? null : vf + 180, 'ar-wave', 'ar-wave')}${arrow(ct, 'ar-cur
       delete S.refillSp;
     }
     const means = obj(env.means);
+    const tNow = num(s.t_s) ?? 0;
+    if (S.weatherAppliesAt !== undefined && tNow >= S.weatherAppliesAt + 0.05) {   // applied: follow the means again
+      for (const [id] of WEATHER) if ($(id).dataset.sent === '1') { delete $(id).dataset.edited; delete $(id).dataset.sent; }
+      delete S.weatherAppliesAt;
+    }
     for (const [id, k] of WEATHER) {   // the weather's means, kept current unless being edited
       const inp = $(id), v = num(means[k]);
       if (!inp || v === null || inp.dataset.edited === '1' || document.activeElement === inp) continue;
@@ -707,8 +712,10 @@ ${arrow(vf === null ? null : vf + 180, 'ar-wave', 'ar-wave')}${arrow(ct, 'ar-cur
     if (rq.type === 'reset') { S.track = []; S.lastTrackT = null; }
     if (rq.type === 'reset' || (rq.type === 'mode' && rq.mode === 'dp')) {   // the demand is zeroed there
       for (const id of ['js-surge', 'js-sway', 'js-yaw']) $(id).value = '0';
+      S.jsHoldUntil = at ?? 0;   // frames before it applies still carry the old demand
       jsLabels();
     }
+    if (rq.type === 'weather') S.weatherAppliesAt = at ?? 0;
     // after a reset or a return to dp the setpoint moves: show the new one in the entry fields
     if (rq.type === 'reset' || (rq.type === 'mode' && rq.mode === 'dp')) S.refillSp = at ?? num(S.state && S.state.t_s) ?? 0;
     const detail = Object.entries(rq).filter(([k]) => k !== 'type')
@@ -755,7 +762,8 @@ ${arrow(vf === null ? null : vf + 180, 'ar-wave', 'ar-wave')}${arrow(ct, 'ar-cur
     if (sp !== null && document.activeElement !== $('speed')) ensureOption($('speed'), String(sp), (v) => 'x' + v);
     $('squall-flag').hidden = obj(s.environment).squall !== true;
     const js = obj(s.joystick);
-    if (mode === 'joystick' && !jsActive && now() - jsLast > 1500) {
+    const holdJs = S.jsHoldUntil !== undefined && (num(s.t_s) ?? 0) < S.jsHoldUntil + 0.05;
+    if (mode === 'joystick' && !jsActive && now() - jsLast > 1500 && !holdJs) {
       for (const [id, k] of [['js-surge', 'surge_kN'], ['js-sway', 'sway_kN'], ['js-yaw', 'yaw_kNm']]) {
         const v = num(js[k]);
         if (v !== null && Number($(id).value) !== v) $(id).value = String(v);
@@ -854,7 +862,10 @@ ${arrow(vf === null ? null : vf + 180, 'ar-wave', 'ar-wave')}${arrow(ct, 'ar-cur
       if (v !== null) m[k] = v;
     }
     if (Object.keys(m).length === 1) { addMsg('error', 'weather: change a field first'); return; }
-    if (send(m)) for (const [id] of WEATHER) delete $(id).dataset.edited;
+    if (send(m)) {   // the sent values stay shown until the change applies (the ack's time)
+      S.weatherAppliesAt = Infinity;
+      for (const [id] of WEATHER) if ($(id).dataset.edited === '1') $(id).dataset.sent = '1';
+    }
   });
   $('squall').addEventListener('click', () => send({ type: 'squall' }));
   $('allocator').addEventListener('change', (ev) => sendPending({ type: 'allocator', allocator: ev.target.value }, 'allocator', ev.target.value));
