@@ -58,6 +58,7 @@ def test_pacing_follows_the_clock_times_speed() -> None:
         wall += 0.1
         s.tick(wall)
     assert s.time_s == t2  # paused: no time passes
+    assert s.real_time_factor == 0.0
     s.control({"type": "resume"})
     # a stall of 30 s of wall (the machine busy): the budget is capped, not paid back
     s.tick(wall + 0.1)
@@ -83,6 +84,12 @@ def test_controls_apply_at_the_next_outer_tick() -> None:
     panels = {p["name"]: p for p in st["thrusters"]}
     assert panels[AZ2]["available"] is False
     assert panels[AZ1]["healthy_motors"] == 4
+    # the gauge's marks: fs3510-realistic's cut-off at 21 MPa, relief at 24 MPa
+    assert panels[AZ1]["pressure_limit_bar"] == pytest.approx(210.0)
+    assert panels[AZ1]["relief_bar"] == pytest.approx(240.0)
+    # AZ1's sector protects AZ2's inflow: with AZ2 lost it lapses
+    assert panels[AZ1]["forbidden_sectors_deg"] == []
+    assert np.allclose(panels[AZ2]["forbidden_sectors_deg"], [[75.0, 105.0]])
     s.control({"type": "restore", "thruster": AZ1})
     s.control({"type": "restore", "thruster": AZ2})
     run_for(s, wall, 6.1)

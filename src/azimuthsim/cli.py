@@ -435,12 +435,9 @@ def _calibrate_to_log(params: str, out: Path, max_evaluations: int, data: Path,
     typer.echo(summary_text(res, files))
 
 
-ScenarioOpt = Annotated[
-    str,
-    typer.Option("--scenario", help="Scenario: station-keeping, setpoint-move, heading-change, "
-                 "weather-reversal, motors-lost, thruster-lost, current-only, current-head, or "
-                 "FILE.toml."),
-]
+SCENARIO_HELP = ("Scenario: station-keeping, setpoint-move, heading-change, weather-reversal, "
+                 "motors-lost, thruster-lost, current-only, current-head, or FILE.toml")
+ScenarioOpt = Annotated[str, typer.Option("--scenario", help=f"{SCENARIO_HELP}.")]
 
 
 DpDurationOpt = Annotated[
@@ -505,10 +502,7 @@ DP_KERNELS = ("dp_segment", "fleet_slew_windows", "record_event_row")
 """The compiled kernels a DP run calls (the compile notice counts only these)."""
 
 DpScenarioOpt = Annotated[
-    str | None,
-    typer.Option("--scenario", help="Scenario: station-keeping, setpoint-move, heading-change, "
-                 "weather-reversal, motors-lost, thruster-lost, current-only, current-head, or "
-                 "FILE.toml (required unless --replay)."),
+    str | None, typer.Option("--scenario", help=f"{SCENARIO_HELP} (required unless --replay).")
 ]
 ReplayOpt = Annotated[
     Path | None,

@@ -117,6 +117,8 @@ class LiveSession:
         last, self._last_wall = self._last_wall, wall_s
         if last is None or self.paused:
             self._history.clear()
+            if self.paused:
+                self.real_time_factor = 0.0  # no simulated time passes
             return False
         dt = max(0.0, wall_s - last)
         self._budget_s += self.speed * dt
@@ -236,6 +238,12 @@ class LiveSession:
                 "healthy_motors": int(e.fleet.healthy_motors[i]),
                 "motors_installed": e.installed_motors[s.name],
                 "available": r["available"] > 0.5, "hydraulic": m.hydraulic,
+                # the set's cut-off and relief pressure: the gauge's marks (0: not hydraulic)
+                "pressure_limit_bar": (m.slewing_params.circuit.pressure_limit_Pa / 1e5
+                                       if m.slewing_params is not None else 0.0),
+                "relief_bar": ((m.slewing_params.circuit.pressure_limit_Pa
+                                + m.slewing_params.circuit.pressure_override_Pa) / 1e5
+                               if m.slewing_params is not None else 0.0),
                 "forbidden_sectors_deg": [[_compass(lo), _compass(hi)]
                                           for lo, hi in active_sectors(s, up)]})
         sf = (c("shortfall_x_N"), c("shortfall_y_N"))

@@ -350,14 +350,17 @@
     P.thr.title = `actual / commanded, max ${maxT.toFixed(0)} kN`;
     const pr = num(t.pressure_bar);
     const hyd = !P.tunnel && t.hydraulic !== false;
-    // the slewing pressure is signed (the motor's two sides): the gauge shows |p| on 0..max(350, seen)
+    // the slewing pressure is signed (the motor's two sides): the gauge shows |p| on 0 .. the
+    // set's relief pressure (cut-off and relief from the state), else 0..max(350, seen)
     if (pr !== null) S.maxPressure[P.name] = max(S.maxPressure[P.name] || 0, abs(pr));
-    const scale = max(350, S.maxPressure[P.name] || 0);
+    const relief = num(t.relief_bar), cutoff = num(t.pressure_limit_bar);
+    const scale = relief ? max(relief, abs(pr || 0)) : max(350, S.maxPressure[P.name] || 0);
     const pf = pr === null || !hyd ? 0 : min(1, abs(pr) / scale);
     P.pFill.style.width = f1(pf * 100) + '%';
     P.pFill.classList.toggle('hi', pf > 0.85);
     setText(P.pr, hyd && pr !== null ? `${tf(pr, 0)} bar` : '—');
-    P.pr.title = `scale 0–${scale.toFixed(0)} bar`;
+    P.pr.title = cutoff ? `scale 0–${scale.toFixed(0)} bar (relief); cut-off ${cutoff.toFixed(0)} bar` : `scale 0–${scale.toFixed(0)} bar`;
+    P.pFill.classList.toggle('cut', !!cutoff && pr !== null && abs(pr) >= cutoff);
     const sr = num(t.slew_rate_deg_per_s);
     setText(P.slew, P.tunnel || sr === null ? '—' : `${tf(sr, 1)} °/s`);
     setText(P.mot, P.motors ? `${hm === null ? '—' : hm} / ${P.motors}` : (hm !== null && hm > 0 ? String(hm) : '—'));
