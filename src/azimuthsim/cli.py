@@ -584,11 +584,12 @@ def _dp_replay(folder: Path, out: Path, fmt: str, no_plots: bool,
         finite("--metrics-start-s", metrics_start_s)
     from azimuthsim.console.app import check_replay, replay
 
-    check_replay(folder, out)  # before the progress bar and its compile notice
+    recording = check_replay(folder, out)  # before the progress bar and its compile notice
     with progress_bar("replay", kernels=DP_KERNELS) as prog:
         task = prog.add_task("", total=None)
         files, m, verdict, meta = replay(
             folder, out, fmt=fmt, plots=not no_plots, metrics_start_s=metrics_start_s,
+            recording=recording,
             progress=lambda t: prog.update(task, completed=t, description=f"{t:.0f} s"))
         raise_if_interrupted()
     from azimuthsim.console.recording import machine

@@ -12,11 +12,11 @@ from typing import Any
 from azimuthsim import __version__, io
 from azimuthsim.console import recording as rec
 from azimuthsim.console.live import LiveSession, check_speed
+from azimuthsim.dp.engine import thruster_set_names
 from azimuthsim.dp.metrics import check_metrics_start
 from azimuthsim.dp.scenario import DPScenario, load_scenario_text
 from azimuthsim.dp.simulator import ALLOCATORS, run_options
 from azimuthsim.errors import DivergenceError, InputError, require_extra
-from azimuthsim.params import reference_names
 
 
 def check_address(host: str, port: int) -> None:
@@ -83,8 +83,11 @@ def run_console(scenario: str, *, host: str = "127.0.0.1", port: int = 8050,
             echo(f"recorded {session.time_s:g} s and {len(recorder)} controls to {record}")
 
 
-def check_replay(folder: Path, out: Path) -> tuple[dict[str, Any], DPScenario,
-                                                   list[dict[str, Any]], list[int]]:
+Recording = tuple[dict[str, Any], DPScenario, list[dict[str, Any]], list[int]]
+"""What console.recording.read_recording gives: metadata, scenario, messages, their ticks."""
+
+
+def check_replay(folder: Path, out: Path) -> Recording:
     """The recording read and checked (console.recording.read_recording), and ``out`` not
     the recording, inside it or around it (InputError)."""
     src, dst = Path(folder).resolve(), Path(out).resolve()
@@ -96,16 +99,19 @@ def check_replay(folder: Path, out: Path) -> tuple[dict[str, Any], DPScenario,
 
 def replay(folder: Path, out: Path, *, fmt: str = "png", plots: bool = True,
            metrics_start_s: float | None = None,
-           progress: Callable[[float], None] | None = None) -> tuple[list[Path], dict[str, float],
+           progress: Callable[[float], None] | None = None,
+           recording: Recording | None = None) -> tuple[list[Path], dict[str, float],
                                                                       str | None, Any]:
     """Replay a recording into ``out`` (the outputs of ``azimuthsim dp``); returns the files,
     the metrics, None if the rows equal the recording's bit for bit (else where they first
-    differ) and the recording's metadata."""
+    differ) and the recording's metadata. ``recording``: the folder as :func:`check_replay`
+    read it already (else it is read here)."""
     from dataclasses import replace
 
     from azimuthsim.reports.dp import run_metadata, stream_run
 
-    meta, sc, messages, ticks = check_replay(folder, out)
+    meta, sc, messages, ticks = (check_replay(folder, out) if recording is None
+                                 else recording)
     slewing = meta.get("slewing_params")
     if meta.get("slewing_params_file"):
         slewing = str(Path(folder) / rec.SLEWING)
@@ -115,7 +121,7 @@ def replay(folder: Path, out: Path, *, fmt: str = "png", plots: bool = True,
         start = 0.0  # a recording shorter than the scenario's start-up: metrics over it all
     sc = replace(sc, metrics_start_s=float(start))
     check_metrics_start(sc.metrics_start_s, total, "an earlier --metrics-start-s")
-    acts = rec.replay_actions(sc, messages, ticks, ("ideal", *reference_names()), ALLOCATORS)
+    acts = rec.replay_actions(sc, messages, ticks, thruster_set_names(), ALLOCATORS)
     seed = int(meta["seed"])
     run_meta = run_metadata(sc, seed=seed, duration_s=total,
                             configurations=[(meta["thrusters"], meta["allocator"])],

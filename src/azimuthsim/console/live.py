@@ -25,14 +25,13 @@ from typing import Any
 from azimuthsim import __version__
 from azimuthsim.console.recording import Recorder
 from azimuthsim.dp import actions as act
-from azimuthsim.dp.engine import LIVE_ENVIRONMENT_BLOCK_S, DPEngine, RowSink
+from azimuthsim.dp.engine import LIVE_ENVIRONMENT_BLOCK_S, DPEngine, RowSink, thruster_set_names
 from azimuthsim.dp.kernels import BASE_COLUMNS, THRUSTER_COLUMNS
 from azimuthsim.dp.layout import active_sectors
 from azimuthsim.dp.scenario import DPScenario
 from azimuthsim.dp.simulator import ALLOCATORS, run_options
 from azimuthsim.dp.vessel import hull_outline_m
 from azimuthsim.errors import InputError, ParameterError
-from azimuthsim.params import reference_names
 
 SPEED_RANGE = (0.1, 50.0)
 """Allowed ``--speed`` and speed controls: 0.1 to 50 times real time."""
@@ -91,8 +90,7 @@ class LiveSession:
                                slewing_params=slewing_params, seed=rng_seed, sinks=sinks,
                                chunk_rows=LIVE_CHUNK_ROWS,
                                environment_block_s=LIVE_ENVIRONMENT_BLOCK_S)
-        self.sets = (*reference_names(),)
-        self.thruster_sets = ("ideal", *self.sets)
+        self.thruster_sets = thruster_set_names()
         self._budget_s = 0.0
         self._last_wall: float | None = None
         self._history: deque[tuple[float, float]] = deque()
@@ -101,7 +99,6 @@ class LiveSession:
         self._behind_until = -math.inf  # wall time until which the page is told it is behind
         self.dropped_s = 0.0  # simulated time dropped because the simulation fell behind
         self.seq = 0
-        self.steps = 0
         e = self.engine
         self._index = {c: j for j, c in enumerate(e.columns)}
         self._n_base = len(BASE_COLUMNS)
@@ -132,7 +129,6 @@ class LiveSession:
             e = self.engine
             e.advance(e.k + n * e.nv)
             self._budget_s -= n * e.h_v
-            self.steps += n
         self._history.append((wall_s, self.time_s))
         while self._history and wall_s - self._history[0][0] > RTF_WINDOW_S:
             self._history.popleft()
@@ -155,12 +151,8 @@ class LiveSession:
     def _control(self, msg: Any) -> dict[str, Any]:
         if isinstance(msg, Mapping) and msg.get("type") in act.PACING_TYPES:
             kind = msg["type"]
-            extra = sorted(set(msg) - {"type", "speed"} if kind == "speed" else set(msg) - {"type"})
-            if extra:
-                raise InputError(f"{kind}: unknown field {extra[0]!r}")
+            act.check_keys(msg, ("speed",) if kind == "speed" else ())
             if kind == "speed":
-                if "speed" not in msg:
-                    raise InputError("speed: missing field 'speed'")
                 self.speed = check_speed(msg["speed"], "speed: speed")
             else:
                 self.paused = kind == "pause"

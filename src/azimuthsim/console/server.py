@@ -57,7 +57,6 @@ class Client:
         self.replies: deque[str] = deque(maxlen=MAX_REPLIES)
         self.wake = asyncio.Event()
         self.dropped = 0
-        self.sent = 0
         self._tokens = float(CONTROL_BURST)
         self._tokens_at: float | None = None
 
@@ -93,7 +92,6 @@ class Client:
                 frame, self.frame = self.frame, None
                 # the page's own count of frames it missed, spliced into the shared text
                 await self._send(f'{frame[:-1]}, "frames_dropped": {self.dropped}}}')
-                self.sent += 1
 
 
 class Hub:
@@ -105,8 +103,6 @@ class Hub:
         self.clients: set[Client] = set()
         self._clock = clock
         self._on_failure = on_failure
-        self.frames = 0
-        self.busy_s = 0.0  # wall time spent advancing and encoding (the CPU the loop needs)
         self.failed: str | None = None  # why the simulation stopped, if it did
         self._skipped = 0
 
@@ -121,16 +117,13 @@ class Hub:
         """One frame: advance to the clock, encode, offer to every page. Actions the engine
         had to skip when they came due (an earlier one of the same tick changed the state)
         are told to every page as errors."""
-        t0 = self._clock()
-        self.session.tick(t0)
+        self.session.tick(self._clock())
         for note in self.session.skipped_since(self._skipped):
             self.broadcast({"type": "error", "message": note})
             self._skipped += 1
         frame = json.dumps(self.session.state())
         for c in list(self.clients):
             c.offer(frame)
-        self.frames += 1
-        self.busy_s += self._clock() - t0
 
     async def run(self) -> None:
         """The 10 Hz loop, until cancelled, or until the simulation fails (a divergence):

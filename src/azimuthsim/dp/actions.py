@@ -182,7 +182,7 @@ def _number(msg: Mapping[str, Any], key: str, unit: str, lo: float, hi: float,
     return x
 
 
-def _keys(msg: Mapping[str, Any], required: tuple[str, ...], optional: tuple[str, ...] = ()
+def check_keys(msg: Mapping[str, Any], required: tuple[str, ...], optional: tuple[str, ...] = ()
           ) -> None:
     where = str(msg.get("type"))
     unknown = sorted(set(msg) - {"type", *required, *optional})
@@ -206,7 +206,7 @@ def _heading(msg: Mapping[str, Any], where: str) -> float:
 
 
 def _setpoint(msg: Mapping[str, Any]) -> Action:
-    _keys(msg, ("north_m", "east_m"), ("heading_deg",))
+    check_keys(msg, ("north_m", "east_m"), ("heading_deg",))
     n = _number(msg, "north_m", "m", -MAX_SETPOINT_M, MAX_SETPOINT_M, "setpoint")
     e = _number(msg, "east_m", "m", -MAX_SETPOINT_M, MAX_SETPOINT_M, "setpoint")
     h = _heading(msg, "setpoint") if msg.get("heading_deg") is not None else None
@@ -214,7 +214,7 @@ def _setpoint(msg: Mapping[str, Any]) -> Action:
 
 
 def _weather(msg: Mapping[str, Any]) -> Action:
-    _keys(msg, (), tuple(WEATHER_FIELDS))
+    check_keys(msg, (), tuple(WEATHER_FIELDS))
     values = []
     for key, (field, unit, in_deg) in WEATHER_FIELDS.items():
         if key not in msg:
@@ -246,9 +246,9 @@ def _weather(msg: Mapping[str, Any]) -> Action:
 def _fault(msg: Mapping[str, Any], thrusters: Mapping[str, int]) -> Action:
     kind = msg.get("kind")
     if kind == "motors-lost":
-        _keys(msg, ("thruster", "kind", "motors"))
+        check_keys(msg, ("thruster", "kind", "motors"))
     else:
-        _keys(msg, ("thruster", "kind"))
+        check_keys(msg, ("thruster", "kind"))
     name = _name(msg, "thruster", tuple(thrusters), "fault")
     if kind == "thruster-lost":
         return LoseThruster(name)
@@ -279,13 +279,13 @@ def parse_action(msg: Any, *, thrusters: Mapping[str, int], allocators: tuple[st
     if kind == "setpoint":
         return _setpoint(msg)
     if kind == "heading":
-        _keys(msg, ("heading_deg",))
+        check_keys(msg, ("heading_deg",))
         return SetHeading(_heading(msg, "heading"))
     if kind == "mode":
-        _keys(msg, ("mode",))
+        check_keys(msg, ("mode",))
         return SetMode(_name(msg, "mode", MODES, "mode"))
     if kind == "joystick":
-        _keys(msg, ("surge_kN", "sway_kN", "yaw_kNm"))
+        check_keys(msg, ("surge_kN", "sway_kN", "yaw_kNm"))
         f, m = MAX_JOYSTICK_FORCE_N / 1e3, MAX_JOYSTICK_MOMENT_NM / 1e3
         return Joystick(1e3 * _number(msg, "surge_kN", "kN", -f, f, "joystick"),
                         1e3 * _number(msg, "sway_kN", "kN", -f, f, "joystick"),
@@ -295,16 +295,16 @@ def parse_action(msg: Any, *, thrusters: Mapping[str, int], allocators: tuple[st
     if kind == "fault":
         return _fault(msg, thrusters)
     if kind == "restore":
-        _keys(msg, ("thruster",))
+        check_keys(msg, ("thruster",))
         return Restore(_name(msg, "thruster", tuple(thrusters), "restore"))
     if kind == "allocator":
-        _keys(msg, ("allocator",))
+        check_keys(msg, ("allocator",))
         return SetAllocator(_name(msg, "allocator", allocators, "allocator"))
     if kind == "thrusters":
-        _keys(msg, ("set",))
+        check_keys(msg, ("set",))
         return SetThrusters(_name(msg, "set", thruster_sets, "thrusters"))
     if kind == "squall":
-        _keys(msg, ())
+        check_keys(msg, ())
         return Squall()
-    _keys(msg, ())
+    check_keys(msg, ())
     return Reset()

@@ -75,6 +75,7 @@ from azimuthsim.dp.layout import active_sectors, in_sector
 from azimuthsim.dp.scenario import DPScenario
 from azimuthsim.dp.vessel import linear_damping, mass_matrix
 from azimuthsim.errors import DivergenceError, InputError, ParameterError
+from azimuthsim.params import reference_names
 from azimuthsim.slewing.azimuth_optimizer import shortest_rotation
 
 SECTOR_CLEARANCE_RAD = math.radians(2.0)
@@ -117,13 +118,14 @@ class RowBuffer:
         self._chunk = chunk_rows
         held = min(chunk_rows, total_rows) if total_rows > 0 else chunk_rows
         self.rows = np.zeros((held + max_rows_per_segment + 1, n_columns))
+        self._segment_rows = max_rows_per_segment
         self.first = 0  # the absolute number of rows[0]
-        self.handed_on = 0
 
-    def make_room(self, done: int, last: int) -> None:
-        """Rows before ``done`` are recorded and rows up to ``last`` are about to be: hand on
+    def make_room(self, done: int) -> None:
+        """Rows before ``done`` are recorded and a segment's rows are about to be: hand on
         whole blocks until they fit."""
-        while done - self.first >= self._chunk or last - self.first >= self.rows.shape[0]:
+        while (done - self.first >= self._chunk
+               or done + self._segment_rows - self.first >= self.rows.shape[0]):
             m = min(self._chunk, done - self.first)
             self._hand_on(m)
 
@@ -140,7 +142,6 @@ class RowBuffer:
         rest = self.rows.shape[0] - m
         self.rows[:rest] = self.rows[m:]
         self.first += m
-        self.handed_on += m
 
     def latest(self, done: int) -> np.ndarray:
         """The last recorded row (``done`` rows recorded, at least one)."""
@@ -246,9 +247,10 @@ def steering_target(m: thr.ThrusterModel, wanted_rad: float, planned_rad: float,
     return wanted_rad
 
 
-def thruster_set_names(sets: Sequence[str]) -> tuple[str, ...]:
-    """The thruster sets a live run can switch between: ideal, or a slewing set."""
-    return ("ideal", *sets)
+def thruster_set_names() -> tuple[str, ...]:
+    """The thruster sets a live run can switch between (and its replay accepts): ideal, or a
+    shipped slewing set."""
+    return ("ideal", *reference_names())
 
 
 class DPEngine:
@@ -272,7 +274,6 @@ class DPEngine:
         self.h_in = self.clock.inner_period_s
         self.h_v = self.nv * self.h_in
         self.seed = seed
-        self.engine = engine
         self.names = tuple(s.name for s in sc.thrusters)
         self.columns = column_names(self.names)
         self._segment = dp_segment_compiled if engine == "compiled" else dp_segment
@@ -328,8 +329,7 @@ class DPEngine:
         self.gains = design_gains(mass_matrix(sc.vessel), linear_damping(sc.vessel),
                                   sc.controller)
         self.cstate = controller_initial_state(self.x[:3].copy())
-        self.noise_rng = np.random.default_rng(self.seed + 1_000_003 + (k // self.clock.ratio
-                                                                        if k else 0))
+        self.noise_rng = np.random.default_rng(self.seed + 1_000_003 + k // self.clock.ratio)
         self._set_allocator(allocator)
         self.pending = sorted((replace(f, time_s=f.time_s + t0_s) for f in sc.faults),
                               key=lambda f: f.time_s)
@@ -600,7 +600,7 @@ class DPEngine:
     def _event_start(self, k: int) -> None:
         """Steps 1 and 2 at the event tick k."""
         t = self.clock.time_s(k)
-        self.rows.make_room(self.recorded, self.recorded + self.clock.ratio // self.nv + 1)
+        self.rows.make_room(self.recorded)
         self._apply_faults_due(t)
         if k % self.clock.ratio == 0:
             self._apply_actions_due(k)
@@ -644,10 +644,6 @@ class DPEngine:
     def finish(self) -> None:
         """Steps 1 and 2 at the last tick (its row), and every row handed on."""
         self._event_start(self.k)
-        self.rows.finish(self.recorded)
-
-    def flush(self) -> None:
-        """Every row recorded so far handed on (a live run that stops between ticks)."""
         self.rows.finish(self.recorded)
 
     def latest_row(self) -> np.ndarray:
@@ -724,7 +720,8 @@ class DPEngine:
 
     # ------------------------------------------------------------------ reading
     def environment_now(self) -> dict[str, float]:
-        """The environment at the present vessel tick (SI) and the weather's parameters."""
+        """The environment at the present vessel tick (SI): wind, current, wave height, wave
+        direction as they act on the vessel (gusts and ramps included)."""
         ke = min(self.k // self.nv - self._env_start, self.env.n_samples - 1)
         e, w = self.env, self.weather
         cur = e.current_n_m_per_s[ke]
@@ -734,11 +731,9 @@ class DPEngine:
             "current_speed_m_per_s": float(math.hypot(cur[0], cur[1])),
             "current_to_n_rad": float(math.atan2(cur[1], cur[0])),
             "significant_wave_height_m": float(w.significant_wave_height_m * e.scale[ke]),
-            "peak_period_s": float(w.peak_period_s),
             "wave_from_n_rad": float(e.wave_from_n_rad[ke]),
-            "rotation_rad": float(e.rotation_rad[ke]),
         }
 
 
 __all__ = ["IDEAL_WINDOW_RAD", "LIVE_ENVIRONMENT_BLOCK_S", "SECTOR_CLEARANCE_RAD", "DPEngine",
-           "EnvironmentParams", "RowBuffer", "RowSink", "steering_target"]
+           "RowBuffer", "RowSink", "steering_target"]
