@@ -8,6 +8,7 @@ import then fails, and importlib.util.find_spec reports them missing), as on a c
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -44,8 +45,8 @@ def test_the_extras_match_pyproject() -> None:
 
 
 @pytest.mark.parametrize(("args", "extra"), [
-    (["fmu", "build", "--out", "f"], "fmu"),
-    (["fmu", "build-controller", "--out", "f"], "fmu"),
+    (["fmu", "build", "--runtime", "python", "--out", "f"], "fmu"),
+    (["fmu", "build-controller", "--runtime", "python", "--out", "f"], "fmu"),
     (["sweep", "--spec", "slewing-envelope", "--out", "s"], "studies"),
     (["serve", "--port", "0"], "console"),
 ])
@@ -72,3 +73,8 @@ def test_the_core_runs_step_dp_and_the_paper_report_without_extras(tmp_path: Pat
                             + "import azimuthsim.reports.paper, azimuthsim.reports.linear\n"],
                            capture_output=True, text=True, timeout=120)
     assert probe.returncode == 0, probe.stderr
+    # the native FMUs need no extra, only a C compiler (docs/fmu.md)
+    if shutil.which("cc") or shutil.which("gcc"):
+        r = _run(["fmu", "build", "--no-win64", "--out", "f"], tmp_path)
+        assert r.returncode == 0, r.stderr
+        assert (tmp_path / "f" / "AzimuthThruster.fmu").is_file()

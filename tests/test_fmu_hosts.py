@@ -18,6 +18,9 @@ tick out of step: the slew rate times 0.01 s, up to 0.14 deg at top speed, which
 would not always catch). The delay-0 difference of the OSP run is asserted as a measured fact
 (> 1 deg after the gain switch), which shows that the like-for-like check tells the two
 semantics apart.
+
+Every comparison runs on both runtimes (``runtime``: the native C binaries, the default, and the
+pythonfmu build), which give the same doubles.
 """
 
 from __future__ import annotations
@@ -40,6 +43,7 @@ import azimuthsim
 from azimuthsim.cosim.scheduler import SlewingRun, StepScenario, simulate_step
 from azimuthsim.fmu import hosts
 from azimuthsim.fmu.build import build_controller_fmu, build_thruster_fmu
+from azimuthsim.fmu.native_build import build_native_fmu
 from azimuthsim.params import SlewingParams
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -49,13 +53,34 @@ ISSUE_DEG = 0.1
 DURATION_S = 40.0  # the 180 deg step has turned and settled to within 1 deg by then
 
 
-@pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("osp")
-    build_thruster_fmu("fs3510-paper", out)
-    build_controller_fmu("fs3510-paper", out)
+def build_pair(runtime: str, set_name: str, out: Path) -> Path:
+    """Both FMUs of ``set_name`` in ``out``, native (linux64 only) or pythonfmu."""
+    if runtime == "native":
+        build_native_fmu("thruster", set_name, out, win64=False)
+        build_native_fmu("controller", set_name, out, win64=False)
+    else:
+        build_thruster_fmu(set_name, out)
+        build_controller_fmu(set_name, out)
+    return out
+
+
+@pytest.fixture(scope="module", params=["native", "python"])
+def fmu_dir(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = build_pair(request.param, "fs3510-paper", tmp_path_factory.mktemp(request.param))
     shutil.copyfile(STRUCTURE, out / STRUCTURE.name)
     return out
+
+
+@pytest.fixture(scope="module")
+def python_fmu_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = build_pair("python", "fs3510-paper", tmp_path_factory.mktemp("python-only"))
+    shutil.copyfile(STRUCTURE, out / STRUCTURE.name)
+    return out
+
+
+@pytest.fixture(scope="module")
+def native_fmu_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return build_pair("native", "fs3510-paper", tmp_path_factory.mktemp("native-only"))
 
 
 @pytest.fixture(scope="module")
@@ -219,7 +244,12 @@ def test_osp_two_rate_run_without_a_gain_switch_is_either_native_run(
     assert hosts.max_azimuth_difference_deg(osp, delay_0) <= 1e-6  # eq. (14) rounds per tick
 
 
-def test_libcosim_refuses_bad_parameters_without_crashing(fmu_dir: Path) -> None:
+def test_libcosim_refuses_bad_parameters_of_the_python_fmu_without_crashing(
+        python_fmu_dir: Path) -> None:
+    """The pythonfmu build answers fmi2OK at initialization and refuses the first step; the
+    native one answers fmi2Error there, at which libcosim ends the process
+    (tests/test_fmu_native_states.py pins that)."""
+    fmu_dir = python_fmu_dir
     text = STRUCTURE.read_text("utf-8").replace(
         '<InitialValue variable="load_torque_Nm">',
         '<InitialValue variable="circuit.bulk_modulus_Pa">\n'
@@ -253,8 +283,8 @@ def test_the_osp_example_runs_in_a_fresh_process(tmp_path: Path) -> None:
 
 
 # A minimal FMI 2.0 importer in C, standing in for hosts that are not Python (OSP's cosim, ...):
-# load the binary, instantiate, set the setpoint, step 40 s by 0.01 s, print the azimuth, then
-# try a 0.015 s step (refused: status 2).
+# load the binary, instantiate (argv[6]: the GUID, "" if left out), set the setpoint, step 40 s
+# by 0.01 s, print the azimuth, then try a 0.015 s step (refused: status 2).
 C_HOST = r"""
 #include <dlfcn.h>
 #include <stdarg.h>
@@ -280,7 +310,7 @@ int main(int argc, char **argv) {
     int (*set_real)(C, const unsigned *, size_t, const double *) = dlsym(h, "fmi2SetReal");
     int (*get_real)(C, const unsigned *, size_t, double *) = dlsym(h, "fmi2GetReal");
     Callbacks cb = {logger, calloc, free, NULL, NULL};
-    C c = inst("c-host", 1, "", argv[2], &cb, 0, 1);
+    C c = inst("c-host", 1, argc > 6 ? argv[6] : "", argv[2], &cb, 0, 1);
     if (!c) { printf("instantiate failed\n"); return 2; }
     unsigned vr_setpoint = atoi(argv[3]), vr_azimuth = atoi(argv[4]);
     double setpoint = atof(argv[5]), azimuth = 0.0;
@@ -296,11 +326,52 @@ int main(int argc, char **argv) {
 """
 
 
-def test_a_host_without_python_runs_the_fmu_with_libpython_preloaded(
-    fmu_dir: Path, tmp_path: Path, native_180: SlewingRun
+def _c_host(fmu_dir: Path, tmp_path: Path) -> tuple[list[str], str]:
+    """The C host above, compiled, and its arguments for the thruster FMU in ``fmu_dir``."""
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("needs a C compiler")
+    (tmp_path / "host.c").write_text(C_HOST)
+    subprocess.run([cc, "-o", str(tmp_path / "host"), str(tmp_path / "host.c"), "-ldl"],
+                   check=True, capture_output=True)
+    unzipped = tmp_path / "fmu"
+    with zipfile.ZipFile(fmu_dir / "AzimuthThruster.fmu") as z:
+        z.extractall(unzipped)
+    root = ET.parse(unzipped / "modelDescription.xml").getroot()
+    vr = {sv.get("name"): sv.get("valueReference") for sv in root.iter("ScalarVariable")}
+    return [str(tmp_path / "host"), str(unzipped / "binaries/linux64/AzimuthThruster.so"),
+            (unzipped / "resources").as_uri(), str(vr["azimuth_setpoint_rad"]),
+            str(vr["azimuth_rad"]), repr(math.pi)], str(root.get("guid"))
+
+
+def _check_c_host_run(res: subprocess.CompletedProcess[str], native_180: SlewingRun) -> None:
+    assert res.returncode == 0, res.stdout + res.stderr
+    lines = dict(line.split(" ", 1) for line in res.stdout.splitlines() if " " in line)
+    status, _, azimuth = lines["status"].partition(" azimuth_rad ")
+    assert status == "0"
+    assert abs(math.degrees(float(azimuth) - native_180.azimuth_rad[-1])) <= EXACT_DEG
+    assert lines["refused"] == "2"
+    assert "not a whole multiple of the inner period" in res.stdout
+
+
+def test_a_host_without_python_runs_the_native_fmu_with_nothing_set(
+    native_fmu_dir: Path, tmp_path: Path, native_180: SlewingRun
 ) -> None:
-    """docs/fmu.md's recipe for hosts that are not Python: LD_PRELOAD=libpython and
-    PYTHONPATH=site-packages (+ src for an editable install)."""
+    """The native binary in a C host with a bare environment: no libpython, no PYTHONPATH."""
+    args, guid = _c_host(native_fmu_dir, tmp_path)
+    res = subprocess.run([*args, guid], env={"PATH": "/usr/bin:/bin"}, capture_output=True,
+                         text=True, timeout=60)
+    _check_c_host_run(res, native_180)
+    wrong = subprocess.run([*args, "{not-this-fmu}"], env={}, capture_output=True, text=True,
+                           timeout=60)
+    assert wrong.returncode == 2  # fmi2Instantiate refuses another FMU's GUID
+
+
+def test_a_host_without_python_runs_the_python_fmu_with_libpython_preloaded(
+    python_fmu_dir: Path, tmp_path: Path, native_180: SlewingRun
+) -> None:
+    """docs/fmu.md's recipe for hosts that are not Python and the pythonfmu build:
+    LD_PRELOAD=libpython and PYTHONPATH=site-packages (+ src for an editable install)."""
     cc = shutil.which("cc") or shutil.which("gcc")
     libpython = Path(str(sysconfig.get_config_var("LIBDIR"))) / str(
         sysconfig.get_config_var("LDLIBRARY"))
@@ -310,7 +381,7 @@ def test_a_host_without_python_runs_the_fmu_with_libpython_preloaded(
     subprocess.run([cc, "-o", str(tmp_path / "host"), str(tmp_path / "host.c"), "-ldl"],
                    check=True, capture_output=True)
     unzipped = tmp_path / "fmu"
-    with zipfile.ZipFile(fmu_dir / "AzimuthThruster.fmu") as z:
+    with zipfile.ZipFile(python_fmu_dir / "AzimuthThruster.fmu") as z:
         z.extractall(unzipped)
     vr = {sv.get("name"): sv.get("valueReference") for sv in
           ET.parse(unzipped / "modelDescription.xml").getroot().iter("ScalarVariable")}
@@ -324,10 +395,4 @@ def test_a_host_without_python_runs_the_fmu_with_libpython_preloaded(
     env["PYTHONPATH"] = os.pathsep.join([sysconfig.get_path("purelib"),
                                          str(Path(azimuthsim.__file__).parents[1])])
     res = subprocess.run(args, env=env, capture_output=True, text=True, timeout=120)
-    assert res.returncode == 0, res.stdout + res.stderr
-    lines = dict(line.split(" ", 1) for line in res.stdout.splitlines() if " " in line)
-    status, _, azimuth = lines["status"].partition(" azimuth_rad ")
-    assert status == "0"
-    assert abs(math.degrees(float(azimuth) - native_180.azimuth_rad[-1])) <= EXACT_DEG
-    assert lines["refused"] == "2"
-    assert "not a whole multiple of the inner period" in res.stdout
+    _check_c_host_run(res, native_180)

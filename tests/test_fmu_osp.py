@@ -33,6 +33,7 @@ from azimuthsim.fmu.build import (
     osp_model_description,
     osp_model_description_path,
 )
+from azimuthsim.fmu.native_build import build_native_fmu
 from azimuthsim.fmu.variables import (
     CONTROLLER_OSP_GROUPS,
     CONTROLLER_VARIABLES,
@@ -57,11 +58,16 @@ HEAVY = ("numba", "llvmlite", "scipy", "matplotlib", "control", "pyarrow", "dask
          "distributed", "pandas", "typer")
 
 
-@pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("osp-groups")
-    build_thruster_fmu("fs3510-paper", out)
-    build_controller_fmu("fs3510-paper", out)
+@pytest.fixture(scope="module", params=["native", "python"])
+def fmu_dir(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Both FMUs of fs3510-paper, for each runtime (the same variables and groups)."""
+    out = tmp_path_factory.mktemp(f"osp-groups-{request.param}")
+    if request.param == "native":
+        build_native_fmu("thruster", "fs3510-paper", out, win64=False)
+        build_native_fmu("controller", "fs3510-paper", out, win64=False)
+    else:
+        build_thruster_fmu("fs3510-paper", out)
+        build_controller_fmu("fs3510-paper", out)
     return out
 
 

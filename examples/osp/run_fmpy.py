@@ -35,11 +35,14 @@ def main(argv: list[str] | None = None) -> int:
                         help="simulated time, s (a whole number of seconds)")
     parser.add_argument("--format", choices=FIGURE_FORMATS, default="png",
                         help="figure file format (default: png)")
+    parser.add_argument("--runtime", choices=("native", "python"), default="native",
+                        help="native C binaries (default) or the pythonfmu build")
     args = parser.parse_args(argv)
     try:
         result = fmpy_example(args.out, params=args.params,
                               target_rad=math.radians(args.target_deg),
-                              duration_s=args.duration_s, fmt=args.format)
+                              duration_s=args.duration_s, fmt=args.format,
+                             runtime=args.runtime)
     except AzimuthsimError as exc:
         print(f"run_fmpy: error: {exc}", file=sys.stderr)
         return 2

@@ -36,10 +36,13 @@ def main(argv: list[str] | None = None) -> int:
                         help="simulated time, s (a whole number of seconds)")
     parser.add_argument("--format", choices=FIGURE_FORMATS, default="png",
                         help="figure file format (default: png)")
+    parser.add_argument("--runtime", choices=("native", "python"), default="native",
+                        help="native C binaries (default) or the pythonfmu build")
     args = parser.parse_args(argv)
     try:
         result = osp_example(HERE / "OspSystemStructure.xml", args.out, params=args.params,
-                             duration_s=args.duration_s, fmt=args.format)
+                             duration_s=args.duration_s, fmt=args.format,
+                             runtime=args.runtime)
     except AzimuthsimError as exc:
         print(f"run_libcosim: error: {exc}", file=sys.stderr)
         return 2

@@ -98,6 +98,7 @@ def pythonfmu_sys_path() -> Iterator[None]:
 
 
 _FMPY_LOG: list[tuple[str, int, str]] = []
+_FMPY_CATEGORIES: list[str] = []  # the category of each message of _FMPY_LOG
 _FMPY: dict[str, Any] = {}
 _STATUS = ("OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING")
 
@@ -105,6 +106,11 @@ _STATUS = ("OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING")
 def fmpy_messages() -> list[tuple[str, int, str]]:
     """(instance, status, message) of every message FMUs logged through :func:`fmpy_instance`."""
     return list(_FMPY_LOG)
+
+
+def fmpy_categories() -> list[str]:
+    """The log category of each message of :func:`fmpy_messages`, in the same order."""
+    return list(_FMPY_CATEGORIES)
 
 
 def _fmpy_callbacks() -> Any:
@@ -125,11 +131,12 @@ def _fmpy_callbacks() -> Any:
     from fmpy.logging import addLoggerProxy
 
     if not _FMPY:
-        def log(_env: Any, instance: bytes, status: int, _category: bytes,
+        def log(_env: Any, instance: bytes, status: int, category: bytes,
                 message: bytes) -> None:
             name = (instance or b"").decode("utf-8", "replace")
             text = (message or b"").decode("utf-8", "replace")
             _FMPY_LOG.append((name, int(status), text))
+            _FMPY_CATEGORIES.append((category or b"").decode("utf-8", "replace"))
             if status >= 1:
                 label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
                 print(f"[{label}] {name}: {text}", file=sys.stderr)

@@ -22,7 +22,6 @@ import numpy as np
 
 from azimuthsim import __version__, io, units
 from azimuthsim.cosim.scheduler import SlewingRun, StepScenario, simulate_step
-from azimuthsim.fmu.build import build_controller_fmu, build_thruster_fmu
 from azimuthsim.fmu.hosts import (
     LIBCOSIM_COMMAND_DELAY_PERIODS,
     FmuRun,
@@ -33,6 +32,7 @@ from azimuthsim.fmu.hosts import (
     run_pair_fmpy,
     run_thruster_fmpy,
 )
+from azimuthsim.fmu.native_build import Runtime, build_fmu_with
 from azimuthsim.params import SlewingParams, load_params
 
 if TYPE_CHECKING:
@@ -131,8 +131,10 @@ def gain_switch_times_s(run: SlewingRun, p: SlewingParams) -> np.ndarray:
 
 
 def osp_example(structure: Path, out_dir: Path, *, params: SlewingParams | str | Path =
-                "fs3510-paper", duration_s: float = 40.0, fmt: str = "png") -> ExampleResult:
-    """Build both FMUs into ``out_dir``, run ``structure`` there in libcosim, compare.
+                "fs3510-paper", duration_s: float = 40.0, fmt: str = "png",
+                runtime: Runtime = "native") -> ExampleResult:
+    """Build both FMUs (``runtime``: native binaries or pythonfmu) into ``out_dir``, run
+    ``structure`` there in libcosim, compare.
 
     The libcosim run is compared with the native run with a one-period command delay (its
     like-for-like case) and with the paper's scheme. The same two FMUs also run in the fmpy
@@ -146,8 +148,8 @@ def osp_example(structure: Path, out_dir: Path, *, params: SlewingParams | str |
     p = _params(params)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    thruster = build_thruster_fmu(p, out_dir)
-    controller = build_controller_fmu(p, out_dir)
+    thruster = build_fmu_with(runtime, "thruster", p, out_dir, win64=False)
+    controller = build_fmu_with(runtime, "controller", p, out_dir, win64=False)
     staged = out_dir / Path(structure).name
     if Path(structure).resolve() != staged.resolve():
         shutil.copyfile(structure, staged)
@@ -174,8 +176,9 @@ def osp_example(structure: Path, out_dir: Path, *, params: SlewingParams | str |
 
 def fmpy_example(out_dir: Path, *, params: SlewingParams | str | Path = "fs3510-paper",
                  target_rad: float = math.pi, duration_s: float = 40.0,
-                 fmt: str = "png") -> ExampleResult:
-    """Build the thruster FMU into ``out_dir`` and run it alone in fmpy (outer loop inside),
+                 fmt: str = "png", runtime: Runtime = "native") -> ExampleResult:
+    """Build the thruster FMU (``runtime``: native or pythonfmu) into ``out_dir`` and run it
+    alone in fmpy (outer loop inside),
     with communication steps of the inner period and of the outer period; compare with the
     native run of the paper's scheme (the outer loop inside the FMU has its order). The figure
     is written as ``fmt`` (png, svg, pdf)."""
@@ -185,7 +188,7 @@ def fmpy_example(out_dir: Path, *, params: SlewingParams | str | Path = "fs3510-
     p = _params(params)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    thruster = build_thruster_fmu(p, out_dir)
+    thruster = build_fmu_with(runtime, "thruster", p, out_dir, win64=False)
     native = native_case(p, StepScenario(target_rad=target_rad, duration_s=duration_s))
     start = {"azimuth_setpoint_rad": target_rad}
     runs = tuple(

@@ -31,7 +31,6 @@ import json
 import math
 import traceback
 from collections.abc import Callable
-from dataclasses import fields
 from enum import Enum
 from pathlib import Path
 from typing import Any, ClassVar
@@ -48,7 +47,6 @@ from pythonfmu import (
 from pythonfmu.enums import Fmi2Status
 
 import azimuthsim
-from azimuthsim.cosim.scheduler import StepScenario
 from azimuthsim.errors import AzimuthsimError, DivergenceError
 from azimuthsim.fmu.core import (
     ControllerCore,
@@ -61,15 +59,19 @@ from azimuthsim.fmu.core import (
     initial_state,
     thruster_outputs,
 )
-from azimuthsim.fmu.variables import CONTROLLER_VARIABLES, THRUSTER_VARIABLES, FmuVariable
+from azimuthsim.fmu.variables import (
+    CONTROLLER_VARIABLES,
+    SCENARIO_DEFAULTS,
+    THRUSTER_VARIABLES,
+    FmuVariable,
+    fmu_start_values,
+)
 from azimuthsim.params import SlewingParams, load_params, params_from_dict, params_to_dict
 from azimuthsim.slewing.slewing_system import OuterCommand
 
 PARAMS_FILE = "azimuthsim_params.toml"
 BUILD_INFO_FILE = "azimuthsim_fmu.json"
 
-# The FMU-only defaults are the native scenario's (cosim.scheduler.StepScenario): one source.
-_SCENARIO_DEFAULTS: dict[str, Any] = {f.name: f.default for f in fields(StepScenario)}
 
 Value = float | int | bool
 
@@ -337,7 +339,7 @@ class AzimuthThruster(_Slave):
     description = ("Hydraulic slewing of one azimuth thruster (swash-plate pump, motors, gear; "
                    "PD eq. 11 at the inner period; optional outer loop eqs. 10, 12-14 inside)")
     default_experiment = DefaultExperiment(start_time=0.0,
-                                           step_size=_SCENARIO_DEFAULTS["inner_period_s"])
+                                           step_size=SCENARIO_DEFAULTS["inner_period_s"])
     VARIABLES = THRUSTER_VARIABLES
 
     def __init__(self, **kwargs: Any) -> None:
@@ -348,14 +350,7 @@ class AzimuthThruster(_Slave):
         super().__init__(**kwargs)
 
     def defaults(self, p: SlewingParams) -> dict[str, Value]:
-        d = _SCENARIO_DEFAULTS
-        return {
-            "inner_period_s": d["inner_period_s"], "outer_period_s": d["outer_period_s"],
-            "initial_azimuth_rad": d["initial_azimuth_rad"], "optimize": d["optimize"],
-            "external_outer_loop": False, "azimuth_setpoint_rad": d["initial_azimuth_rad"],
-            "load_torque_Nm": d["load_torque_Nm"], "healthy_motors": p.motor.motors_installed,
-            "motor_angle_target_rad": 0.0, "kp_rad_per_rad": 0.0, "kd_rad_s_per_rad": 0.0,
-        }
+        return fmu_start_values("thruster", p)
 
     def parameters_changed(self) -> None:
         p = self.pending_params()
@@ -405,7 +400,7 @@ class AzimuthController(_Slave):
     description = ("Outer loop of the hydraulic slewing controller: shortest-direction "
                    "optimizer (eq. 10), motor-angle target (eq. 14), gain schedule (eq. 12)")
     default_experiment = DefaultExperiment(start_time=0.0,
-                                           step_size=_SCENARIO_DEFAULTS["outer_period_s"])
+                                           step_size=SCENARIO_DEFAULTS["outer_period_s"])
     VARIABLES = CONTROLLER_VARIABLES
 
     def __init__(self, **kwargs: Any) -> None:
@@ -415,10 +410,7 @@ class AzimuthController(_Slave):
         super().__init__(**kwargs)
 
     def defaults(self, p: SlewingParams) -> dict[str, Value]:
-        d = _SCENARIO_DEFAULTS
-        return {"outer_period_s": d["outer_period_s"], "optimize": d["optimize"],
-                "azimuth_setpoint_rad": d["initial_azimuth_rad"],
-                "motor_angle_rad": p.motor.gear_ratio * d["initial_azimuth_rad"]}
+        return fmu_start_values("controller", p)
 
     def _update_command(self) -> None:
         """The command for the inputs and parameters as set now; raises InputError (and keeps

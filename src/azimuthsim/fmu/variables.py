@@ -18,7 +18,8 @@ import re
 from dataclasses import dataclass, fields
 from typing import Literal
 
-from azimuthsim.params.schema import SECTIONS, describe_range
+from azimuthsim.cosim.scheduler import StepScenario
+from azimuthsim.params.schema import SECTIONS, SlewingParams, describe_range
 
 Kind = Literal["real", "integer", "boolean"]
 Causality = Literal["parameter", "input", "output"]
@@ -146,6 +147,40 @@ CONTROLLER_VARIABLES: tuple[FmuVariable, ...] = (
 
 def outputs(variables: tuple[FmuVariable, ...]) -> tuple[FmuVariable, ...]:
     return tuple(v for v in variables if v.causality == "output")
+
+
+SCENARIO_DEFAULTS: dict[str, float | bool] = {
+    f.name: f.default for f in fields(StepScenario) if isinstance(f.default, float | bool)}
+"""The FMU-only start values are the native scenario's (cosim.scheduler.StepScenario): one
+source for the Python and the native FMUs."""
+
+
+def fmu_start_values(kind: str, p: SlewingParams) -> dict[str, float | int | bool]:
+    """Start values of the FMU-only parameters and of the inputs of the ``kind`` FMU
+    (``"thruster"`` or ``"controller"``); the schema parameters start at ``p``'s values."""
+    d = SCENARIO_DEFAULTS
+    if kind == "thruster":
+        return {
+            "inner_period_s": d["inner_period_s"], "outer_period_s": d["outer_period_s"],
+            "initial_azimuth_rad": d["initial_azimuth_rad"], "optimize": d["optimize"],
+            "external_outer_loop": False, "azimuth_setpoint_rad": d["initial_azimuth_rad"],
+            "load_torque_Nm": d["load_torque_Nm"], "healthy_motors": p.motor.motors_installed,
+            "motor_angle_target_rad": 0.0, "kp_rad_per_rad": 0.0, "kd_rad_s_per_rad": 0.0,
+        }
+    return {"outer_period_s": d["outer_period_s"], "optimize": d["optimize"],
+            "azimuth_setpoint_rad": d["initial_azimuth_rad"],
+            "motor_angle_rad": p.motor.gear_ratio * float(d["initial_azimuth_rad"])}
+
+
+def start_value(v: FmuVariable, p: SlewingParams, kind: str) -> float | int | bool | None:
+    """The start value of one variable (None for an output: it is calculated)."""
+    if v.causality == "output":
+        return None
+    if v.is_schema_parameter:
+        section, name = v.section_field
+        value: float | int | bool = getattr(getattr(p, section), name)
+        return value
+    return fmu_start_values(kind, p)[v.name]
 
 
 # --------------------------------------------------------------------------- OSP-IS groups

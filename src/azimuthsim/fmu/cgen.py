@@ -1,0 +1,807 @@
+"""C99 generated from the package's own ``@jitable`` functions: the native FMUs' physics.
+
+The native FMUs (docs/fmu.md, "Native binaries") hold no hand-written equation. Their kernel,
+``azimuthsim_kernel.h``, is translated at build time from the very Python source the readable
+path runs and numba compiles: :func:`kernel_source` starts at the roots of :data:`ROOTS`
+(``slewing.kernels.step_loop``, the outer loop's ``outer_command``, ``plant.flows``...) and
+translates every function they call, transitively (the element functions of swash_plate, pump,
+pressure, motors, gear, pd_controller, azimuth_optimizer, plant and slewing_system). Changing an
+equation in Python changes the FMU the next time it is built; there is nothing to keep in step.
+
+What is translated is the subset those functions are written in, and anything else is refused
+with :class:`TranslationError` (so a new construct fails the build and ``tests/test_cgen.py``,
+never the FMU at run time):
+
+* scalar arithmetic on float, int and bool, with Python's semantics kept where C's differ:
+  ``/`` of two ints is a double division, ``//`` and ``%`` of ints floor, ``%`` of floats takes
+  the divisor's sign, ``min``/``max`` return the first argument unless another is strictly
+  smaller/larger (CPython's rule, NaN included), ``abs``; ``math.isnan``, ``math.isfinite``,
+  ``math.copysign``, ``math.sqrt``, ``math.tanh`` and ``mathfn.tanh`` (which *is*
+  ``math.tanh`` in Python) call libm;
+* ``NamedTuple`` records become C structs of the same fields (their annotations give the
+  types), built with compound literals; a function that returns ``tuple[float, ...]`` returns
+  a struct ``as_tuple_N`` with fields ``f0 .. f{N-1}``; tuple unpacking and constant indices;
+* ``np.ndarray`` arguments become ``as_array`` (data, rows, cols; ``a[i]`` and ``a[i, j]``) and
+  ``np.empty((r, c))`` a ``malloc``'d array freed on every return;
+* ``if``/``elif``/``else``, ``for ... in range(...)``, ``break``, conditional expressions,
+  ``and``/``or``/``not``, comparisons (chains too); module-level float/int/bool constants are
+  written as exact (hexadecimal) literals;
+* a parameter whose default is ``None`` (``step_loop``'s ``advance``: the DOP853 reference's
+  integrator, Python only) is left out of the C function and its ``is None`` tests are
+  constant-folded, as numba prunes them.
+
+Floating point: every operation is written in the Python expression's order, fully
+parenthesised, and the build compiles with ``-ffp-contract=off`` and without any fast-math
+flag, so each operation is the one IEEE-754 double operation CPython performs: the native
+step loop agrees with the readable one bit for bit wherever libm's tanh is the same library
+(the test of the Linux binary asserts that; the compiled numba path, which contracts a*b + c and
+vectorizes tanh, differs in the last bits, docs/performance.md).
+
+The headers and binaries of an FMU are written by :mod:`azimuthsim.fmu.native_build`
+(``write_native_sources(kind, params, out_dir)``: both generated headers, the glue and the FMI
+headers; ``build_native_fmu``: the .fmu).
+"""
+
+from __future__ import annotations
+
+import ast
+import inspect
+import math
+import textwrap
+import types
+import typing
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from azimuthsim import mathfn
+from azimuthsim.slewing import gear, kernels, motors, pd_controller, plant, slewing_system
+
+ROOTS: tuple[Callable[..., Any], ...] = (
+    kernels.step_loop,
+    slewing_system.outer_command,
+    plant.flows,
+    pd_controller.speed_limited_swash,
+    gear.azimuth_from_motor_angle,
+    gear.motor_angle_from_azimuth,
+    motors.theoretical_torque,
+    plant.is_finite,
+)
+"""What the FMUs' glue calls: the thruster's step loop, the controller's outer loop, the
+outputs' pump delivery, the swash limit of eq. (11), eq. (15) and (14), eq. (6)'s p D_M and
+the divergence check. Everything they call is translated with them."""
+
+PREFIX = "as_"
+
+STACK_DOUBLES = 64
+"""An ``np.empty`` array of at most this many doubles lives on the C stack (no allocation)."""
+
+
+class TranslationError(Exception):
+    """A construct of the Python source that the translator does not know (a build error)."""
+
+
+# ----------------------------------------------------------------------------- types
+
+CType = Any  # float | int | bool | a NamedTuple class | a tuple alias | np.ndarray
+
+
+def _is_namedtuple(t: Any) -> bool:
+    return isinstance(t, type) and issubclass(t, tuple) and hasattr(t, "_fields")
+
+
+def _tuple_elems(t: Any) -> tuple[Any, ...] | None:
+    if typing.get_origin(t) is tuple:
+        args = typing.get_args(t)
+        if Ellipsis in args:
+            raise TranslationError(f"variable-length tuple type {t} is not translated")
+        return args
+    return None
+
+
+def _fields(t: Any) -> tuple[tuple[str, Any], ...]:
+    """(name, type) of the fields of a NamedTuple class or a tuple type."""
+    if _is_namedtuple(t):
+        hints = typing.get_type_hints(t)
+        return tuple((n, hints[n]) for n in t._fields)
+    elems = _tuple_elems(t)
+    if elems is not None:
+        return tuple((f"f{i}", e) for i, e in enumerate(elems))
+    raise TranslationError(f"{t} has no fields")
+
+
+def _c_type(t: Any) -> str:
+    if t is float:
+        return "double"
+    if t is bool:
+        return "bool"
+    if t is int:
+        return "int64_t"
+    if t is np.ndarray:
+        return "as_array"
+    if _is_namedtuple(t):
+        return PREFIX + str(t.__name__)
+    elems = _tuple_elems(t)
+    if elems is not None:
+        return f"{PREFIX}tuple_{''.join(_code(e) for e in elems)}"
+    raise TranslationError(f"type {t!r} has no C translation")
+
+
+def _code(t: Any) -> str:
+    if t is float:
+        return "d"
+    if t is int:
+        return "i"
+    if t is bool:
+        return "b"
+    raise TranslationError(f"tuple element type {t!r} is not translated")
+
+
+def _is_record(t: Any) -> bool:
+    return _is_namedtuple(t) or _tuple_elems(t) is not None
+
+
+def _numeric(t: Any) -> bool:
+    return t in (float, int, bool)
+
+
+def _arith(a: Any, b: Any) -> Any:
+    if not (_numeric(a) and _numeric(b)):
+        raise TranslationError(f"arithmetic on {a} and {b}")
+    return float if float in (a, b) else int
+
+
+def literal(value: float | int | bool) -> str:
+    """An exact C literal of a Python number (a double as its hexadecimal form)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return f"INT64_C({value})"
+    if math.isnan(value):
+        return "NAN"
+    if math.isinf(value):
+        return "INFINITY" if value > 0 else "(-INFINITY)"
+    return f"({value.hex()})"
+
+
+# ----------------------------------------------------------------------------- the translator
+
+_MATH_CALLS = {"isnan": ("isnan", bool), "isfinite": ("isfinite", bool),
+               "copysign": ("copysign", float), "sqrt": ("sqrt", float),
+               "tanh": ("tanh", float), "fabs": ("fabs", float)}
+
+_BINOPS: dict[type, str] = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*"}
+_CMPOPS: dict[type, str] = {ast.Lt: "<", ast.LtE: "<=", ast.Gt: ">", ast.GtE: ">=",
+                            ast.Eq: "==", ast.NotEq: "!="}
+_C_KEYWORDS = frozenset((
+    "auto", "break", "case", "char", "const", "continue", "default", "do", "double", "else",
+    "enum", "extern", "float", "for", "goto", "if", "inline", "int", "long", "register",
+    "restrict", "return", "short", "signed", "sizeof", "static", "struct", "switch", "typedef",
+    "union", "unsigned", "void", "volatile", "while", "bool", "true", "false"))
+
+
+@dataclass
+class _Function:
+    py: Callable[..., Any]
+    cname: str
+    params: list[tuple[str, Any]]  # translated (name, type)
+    pruned: frozenset[str]  # parameters with a None default, left out
+    returns: Any
+    tree: ast.FunctionDef
+
+
+class Translator:
+    """Translates :data:`ROOTS` and what they call (module docstring)."""
+
+    def __init__(self, roots: tuple[Callable[..., Any], ...] = ROOTS) -> None:
+        self.functions: dict[Callable[..., Any], _Function] = {}
+        self.order: list[_Function] = []  # callees before callers
+        self.records: list[Any] = []  # struct types, dependencies first
+        self.bodies: dict[Callable[..., Any], str] = {}
+        self._names: dict[str, Callable[..., Any]] = {}
+        for r in roots:
+            self._function(r)
+
+    # -- registry
+    def _record(self, t: Any) -> None:
+        if not _is_record(t) or t in self.records:
+            return
+        for _, ft in _fields(t):
+            self._record(ft)
+        self.records.append(t)
+
+    def _function(self, fn: Callable[..., Any]) -> _Function:
+        fn = inspect.unwrap(fn)
+        if fn in self.functions:
+            return self.functions[fn]
+        cname = PREFIX + fn.__name__
+        if cname in self._names and self._names[cname] is not fn:
+            raise TranslationError(f"two functions translate to {cname}")
+        self._names[cname] = fn
+        source = textwrap.dedent(inspect.getsource(fn))
+        tree = ast.parse(source).body[0]
+        if not isinstance(tree, ast.FunctionDef):
+            raise TranslationError(f"{fn.__qualname__} is not a plain function")
+        hints = typing.get_type_hints(fn)
+        sig = inspect.signature(fn)
+        params, pruned = [], set()
+        for name, prm in sig.parameters.items():
+            if prm.default is None:
+                pruned.add(name)
+                continue
+            if name not in hints:
+                raise TranslationError(f"{fn.__qualname__}: parameter {name} has no annotation")
+            params.append((name, hints[name]))
+            self._record(hints[name])
+        ret = hints.get("return")
+        self._record(ret)
+        f = _Function(fn, cname, params, frozenset(pruned), ret, tree)
+        self.functions[fn] = f
+        body = _Body(self, f).emit()
+        self.bodies[fn] = body
+        self.order.append(f)
+        return f
+
+    # -- output
+    def struct_definitions(self) -> str:
+        out = []
+        for t in self.records:
+            members = " ".join(f"{_c_type(ft)} {n};" for n, ft in _fields(t))
+            out.append(f"typedef struct {{ {members} }} {_c_type(t)};")
+        return "\n".join(out)
+
+    def signature(self, f: _Function) -> str:
+        ret = "void" if f.returns is None else _c_type(f.returns)
+        args = ", ".join(f"{_c_type(t)} {_cname(n)}" for n, t in f.params) or "void"
+        return f"{ret} {f.cname}({args})"
+
+    def source(self) -> str:
+        parts = [_HEADER, self.struct_definitions(), ""]
+        for f in self.order:
+            parts.append(f"/* {f.py.__module__}.{f.py.__qualname__} */")
+            parts.append(f"AS_API {self.signature(f)};")
+        parts.append("")
+        for f in self.order:
+            parts.append(f"/* {f.py.__module__}.{f.py.__qualname__} "
+                         f"({inspect.getsourcefile(f.py)}) */")
+            parts.append(f"AS_API {self.signature(f)}\n{self.bodies[f.py]}\n")
+        parts.append("#endif /* AZIMUTHSIM_KERNEL_H */\n")
+        return "\n".join(parts)
+
+
+def _zero(t: Any) -> str:
+    """The initial value of a hoisted declaration (every local is set before it is read)."""
+    if t is float:
+        return "0.0"
+    if t is int:
+        return "0"
+    if t is bool:
+        return "false"
+    return "{0}"
+
+
+def _cname(name: str) -> str:
+    return name + "_" if name in _C_KEYWORDS else name
+
+
+_HEADER = """\
+/* azimuthsim_kernel.h: GENERATED by azimuthsim.fmu.cgen from the package's Python source.
+   Do not edit: change the Python function and rebuild the FMU (docs/architecture.md). */
+#ifndef AZIMUTHSIM_KERNEL_H
+#define AZIMUTHSIM_KERNEL_H
+#include <math.h>
+#include <stdbool.h>
+#include <stdint.h>
+#include <stdlib.h>
+
+#ifndef AS_API
+#define AS_API static inline
+#endif
+
+typedef struct { double *data; int64_t rows; int64_t cols; } as_array;
+
+/* np.empty((rows, cols)): the caller's stack buffer when it holds rows * cols, else malloc */
+static inline as_array as_array_empty(int64_t rows, int64_t cols, double *stack,
+                                      int64_t stack_size) {
+    as_array a;
+    int64_t n = rows * cols > 0 ? rows * cols : 1;
+    a.data = n <= stack_size ? stack : (double *)malloc((size_t)n * sizeof(double));
+    a.rows = rows;
+    a.cols = cols;
+    return a;
+}
+static inline void as_array_free(as_array a, double *stack) {
+    if (a.data != stack) free(a.data);
+}
+/* Python's // and % on ints (floor), % on floats (the divisor's sign), min/max of two */
+static inline int64_t as_floordiv_i(int64_t a, int64_t b) {
+    int64_t q = a / b;
+    return (a % b != 0 && ((a < 0) != (b < 0))) ? q - 1 : q;
+}
+static inline int64_t as_mod_i(int64_t a, int64_t b) {
+    int64_t r = a % b;
+    return (r != 0 && ((r < 0) != (b < 0))) ? r + b : r;
+}
+static inline double as_mod_d(double a, double b) {
+    double r = fmod(a, b);
+    if (r != 0.0) { if ((r < 0.0) != (b < 0.0)) r += b; } else r = copysign(0.0, b);
+    return r;
+}
+static inline double as_min_d(double a, double b) { return b < a ? b : a; }
+static inline double as_max_d(double a, double b) { return b > a ? b : a; }
+static inline int64_t as_min_i(int64_t a, int64_t b) { return b < a ? b : a; }
+static inline int64_t as_max_i(int64_t a, int64_t b) { return b > a ? b : a; }
+"""
+
+
+class _Body:
+    """One function's body: local types (hoisted declarations), statements, expressions."""
+
+    def __init__(self, tr: Translator, f: _Function) -> None:
+        self.tr, self.f = tr, f
+        self.globals = f.py.__globals__
+        self.locals: dict[str, Any] = dict(f.params)
+        self.declared: dict[str, Any] = {}
+        self.arrays: list[str] = []  # np.empty arrays to free on return
+        self.buffers: list[str] = []  # their stack buffers
+        self.tmp = 0
+
+    def fail(self, node: ast.AST, what: str) -> TranslationError:
+        return TranslationError(f"{self.f.py.__module__}.{self.f.py.__qualname__}, line "
+                                f"{getattr(node, 'lineno', '?')}: {what} is not translated")
+
+    def fresh(self, stem: str) -> str:
+        self.tmp += 1
+        return f"_{stem}{self.tmp}"
+
+    # -- statements
+    def emit(self) -> str:
+        stmts = [s for s in self.f.tree.body
+                 if not (isinstance(s, ast.Expr) and isinstance(s.value, ast.Constant))]
+        body = list(self.block(stmts, 1))
+        decls = [f"    {_c_type(t)} {_cname(n)} = {_zero(t)};" for n, t in self.declared.items()]
+        decls += [f"    double {b}[{STACK_DOUBLES}];" for b in self.buffers]
+        return "{\n" + "\n".join(decls + body) + "\n}"
+
+    def block(self, stmts: list[ast.stmt], depth: int) -> Iterator[str]:
+        for s in stmts:
+            yield from self.statement(s, depth)
+
+    def declare(self, name: str, t: Any, node: ast.AST) -> None:
+        known = self.locals.get(name)
+        if known is None:
+            self.locals[name] = t
+            self.declared[name] = t
+            self._register(t)
+        elif known is not t and not (_numeric(known) and _numeric(t) and known is float):
+            raise self.fail(node, f"{name} assigned a {t} after a {known}")
+
+    def _register(self, t: Any) -> None:
+        self.tr._record(t)
+
+    def statement(self, s: ast.stmt, d: int) -> Iterator[str]:
+        ind = "    " * d
+        simple = {ast.Break: "break;", ast.Continue: "continue;", ast.Pass: ";"}
+        if type(s) in simple:
+            yield ind + simple[type(s)]
+        elif isinstance(s, ast.Return):
+            yield from self._return(s, ind)
+        elif isinstance(s, ast.Assign):
+            if len(s.targets) != 1:
+                raise self.fail(s, "chained assignment")
+            yield from self._assign(s.targets[0], s.value, ind)
+        elif isinstance(s, ast.AnnAssign) and s.value is not None:
+            yield from self._assign(s.target, s.value, ind)
+        elif isinstance(s, ast.AugAssign):
+            yield self._augmented(s, ind)
+        elif isinstance(s, ast.If):
+            yield from self._if(s, d)
+        elif isinstance(s, ast.For):
+            yield from self._for(s, d)
+        elif not (isinstance(s, ast.Expr) and isinstance(s.value, ast.Constant)):
+            raise self.fail(s, type(s).__name__)
+
+    def _augmented(self, s: ast.AugAssign, ind: str) -> str:
+        op = _BINOPS.get(type(s.op))
+        if op is None or not isinstance(s.target, ast.Name):
+            raise self.fail(s, "this augmented assignment")
+        code, t = self.expr(s.value)
+        known = self.locals.get(s.target.id)
+        if known is None or not _numeric(t):
+            raise self.fail(s, f"augmented assignment to {s.target.id}")
+        if known is int and t is float:
+            raise self.fail(s, f"{s.target.id} turning from int to float")
+        return f"{ind}{_cname(s.target.id)} = {_cname(s.target.id)} {op} {code};"
+
+    def _if(self, s: ast.If, d: int) -> Iterator[str]:
+        ind = "    " * d
+        const = self.constant_test(s.test)
+        if const is True:
+            yield from self.block(s.body, d)
+        elif const is False:
+            yield from self.block(s.orelse, d)
+        else:
+            code, t = self.expr(s.test)
+            if t is not bool:
+                raise self.fail(s, f"an if on a {t}")
+            yield f"{ind}if ({code}) {{"
+            yield from self.block(s.body, d + 1)
+            if s.orelse:
+                yield f"{ind}}} else {{"
+                yield from self.block(s.orelse, d + 1)
+            yield f"{ind}}}"
+
+    def _return(self, s: ast.Return, ind: str) -> Iterator[str]:
+        if s.value is None:
+            code = None
+        elif isinstance(s.value, ast.Tuple):
+            code = self.record_literal(self.f.returns, s.value.elts, s)
+        else:
+            code, t = self.expr(s.value)
+            if self.f.returns is float and t is int:
+                code = f"(double)({code})"
+            elif t is not self.f.returns and not (self.f.returns is float and t is float):
+                raise self.fail(s, f"returning a {t} from a function declared {self.f.returns}")
+        if self.arrays:
+            if code is None:
+                yield from (f"{ind}as_array_free({a}, {a}_stack);" for a in self.arrays)
+                yield f"{ind}return;"
+                return
+            r = self.fresh("ret")
+            yield f"{ind}{{ {_c_type(self.f.returns)} {r} = {code};"
+            yield from (f"{ind}  as_array_free({a}, {a}_stack);" for a in self.arrays)
+            yield f"{ind}  return {r}; }}"
+        else:
+            yield f"{ind}return{'' if code is None else ' ' + code};"
+
+    def _assign(self, target: ast.expr, value: ast.expr, ind: str) -> Iterator[str]:
+        if isinstance(target, ast.Name):
+            if isinstance(value, ast.Call) and self.dotted(value.func) == "np.empty":
+                yield self._assign_empty(target, value, ind)
+                return
+            code, t = self.expr(value)
+            self.declare(target.id, t, target)
+            if self.locals[target.id] is float and t is int:
+                code = f"(double)({code})"
+            yield f"{ind}{_cname(target.id)} = {code};"
+        elif isinstance(target, ast.Subscript):
+            lhs, lt = self.subscript(target)
+            code, t = self.expr(value)
+            if lt is not float or not _numeric(t):
+                raise self.fail(target, "storing a non-number into an array")
+            yield f"{ind}{lhs} = {code};"
+        elif isinstance(target, ast.Tuple) and isinstance(value, ast.Tuple):
+            yield from self._assign_pairs(target, value, ind)
+        elif isinstance(target, ast.Tuple):
+            yield from self._unpack(target, value, ind)
+        else:
+            raise self.fail(target, f"assignment to a {type(target).__name__}")
+
+    def _assign_empty(self, target: ast.Name, value: ast.Call, ind: str) -> str:
+        """``name = np.empty((rows, cols))``: a buffer of :data:`STACK_DOUBLES` on the stack
+        when it is that small (step_loop's command history without a delay: one row), else
+        malloc'd; freed on every return."""
+        shape = value.args[0] if len(value.args) == 1 and not value.keywords else None
+        if not isinstance(shape, ast.Tuple) or len(shape.elts) != 2:
+            raise self.fail(value, "np.empty of a shape that is not (rows, cols)")
+        (r, rt), (c, ct) = self.expr(shape.elts[0]), self.expr(shape.elts[1])
+        if rt is not int or ct is not int:
+            raise self.fail(value, "np.empty of a non-int shape")
+        if target.id in self.locals:
+            raise self.fail(value, f"{target.id} assigned a second array")
+        self.declare(target.id, np.ndarray, target)
+        name = _cname(target.id)
+        self.arrays.append(name)
+        self.buffers.append(f"{name}_stack")
+        return (f"{ind}{name} = as_array_empty({r}, {c}, {name}_stack, {STACK_DOUBLES});")
+
+    def _assign_pairs(self, target: ast.Tuple, value: ast.Tuple, ind: str) -> Iterator[str]:
+        """``a, b = x, y``: every value first (into temporaries), then the names."""
+        if len(target.elts) != len(value.elts):
+            raise self.fail(target, "unpacking of unequal length")
+        temps = []
+        for v in value.elts:
+            code, t = self.expr(v)
+            tmp = self.fresh("v")
+            temps.append((tmp, t))
+            yield f"{ind}{_c_type(t)} {tmp} = {code};"
+        for elt, (tmp, t) in zip(target.elts, temps, strict=True):
+            if not isinstance(elt, ast.Name):
+                raise self.fail(elt, "unpacking into something other than names")
+            self.declare(elt.id, t, elt)
+            yield f"{ind}{_cname(elt.id)} = {tmp};"
+
+    def _unpack(self, target: ast.Tuple, value: ast.expr, ind: str) -> Iterator[str]:
+        """``a, b = record``: the record's fields in order."""
+        code, t = self.expr(value)
+        flds = _fields(t) if _is_record(t) else None
+        if flds is None or len(flds) != len(target.elts):
+            raise self.fail(target, f"unpacking a {t}")
+        tmp = self.fresh("tup")
+        yield f"{ind}{{ {_c_type(t)} {tmp} = {code};"
+        for elt, (fname, ft) in zip(target.elts, flds, strict=True):
+            if not isinstance(elt, ast.Name):
+                raise self.fail(elt, "unpacking into something other than names")
+            self.declare(elt.id, ft, elt)
+            yield f"{ind}  {_cname(elt.id)} = {tmp}.{fname};"
+        yield f"{ind}}}"
+
+    def _for(self, s: ast.For, d: int) -> Iterator[str]:
+        ind = "    " * d
+        it = s.iter
+        if not (isinstance(it, ast.Call) and isinstance(it.func, ast.Name)
+                and it.func.id == "range" and 1 <= len(it.args) <= 2 and not s.orelse):
+            raise self.fail(s, "a for loop that is not over range(n) or range(a, b)")
+        if not isinstance(s.target, ast.Name):
+            raise self.fail(s, "a for loop target that is not a name")
+        bounds = [self.expr(a) for a in it.args]
+        if any(t is not int for _, t in bounds):
+            raise self.fail(s, "range() of a non-int")
+        lo, hi = ("INT64_C(0)", bounds[0][0]) if len(bounds) == 1 else (bounds[0][0],
+                                                                        bounds[1][0])
+        self.declare(s.target.id, int, s.target)
+        end = self.fresh("end")
+        v = _cname(s.target.id)
+        yield f"{ind}{{ int64_t {end} = {hi};"
+        yield f"{ind}for ({v} = {lo}; {v} < {end}; {v}++) {{"
+        yield from self.block(s.body, d + 1)
+        yield f"{ind}}} }}"
+
+    def constant_test(self, test: ast.expr) -> bool | None:
+        """``p is None`` / ``p is not None`` for a parameter left out (module docstring)."""
+        if (isinstance(test, ast.Compare) and len(test.ops) == 1
+                and isinstance(test.left, ast.Name) and test.left.id in self.f.pruned
+                and isinstance(test.comparators[0], ast.Constant)
+                and test.comparators[0].value is None):
+            if isinstance(test.ops[0], ast.Is):
+                return True
+            if isinstance(test.ops[0], ast.IsNot):
+                return False
+        return None
+
+    # -- expressions
+    def dotted(self, node: ast.expr) -> str | None:
+        if isinstance(node, ast.Name):
+            return node.id
+        if isinstance(node, ast.Attribute):
+            head = self.dotted(node.value)
+            return None if head is None else f"{head}.{node.attr}"
+        return None
+
+    def resolve(self, node: ast.expr) -> Any:
+        """The Python object a global name or module attribute stands for (no local)."""
+        if isinstance(node, ast.Name):
+            if node.id in self.locals or node.id in self.f.pruned:
+                return None
+            if node.id in self.globals:
+                return self.globals[node.id]
+            import builtins
+
+            return getattr(builtins, node.id, None)
+        if isinstance(node, ast.Attribute):
+            head = self.resolve(node.value)
+            if isinstance(head, types.ModuleType):
+                return getattr(head, node.attr, None)
+        return None
+
+    def expr(self, e: ast.expr) -> tuple[str, Any]:
+        handlers: dict[type, Callable[[Any], tuple[str, Any]]] = {
+            ast.Constant: self._constant, ast.Name: self._name, ast.Attribute: self._attribute,
+            ast.BinOp: self.binop, ast.UnaryOp: self._unary, ast.BoolOp: self._boolop,
+            ast.Compare: self._compare, ast.IfExp: self._ifexp, ast.Subscript: self.subscript,
+            ast.Call: self.call}
+        handler = handlers.get(type(e))
+        if handler is None:
+            raise self.fail(e, type(e).__name__)
+        return handler(e)
+
+    def _constant(self, e: ast.Constant) -> tuple[str, Any]:
+        v = e.value
+        if isinstance(v, bool | int | float):
+            return literal(v), type(v)
+        raise self.fail(e, f"the constant {v!r}")
+
+    def _name(self, e: ast.Name) -> tuple[str, Any]:
+        if e.id in self.locals:
+            return _cname(e.id), self.locals[e.id]
+        obj = self.resolve(e)
+        if isinstance(obj, bool | int | float) and not isinstance(obj, type):
+            return literal(obj), type(obj)
+        raise self.fail(e, f"the name {e.id}")
+
+    def _attribute(self, e: ast.Attribute) -> tuple[str, Any]:
+        obj = self.resolve(e)
+        if isinstance(obj, bool | int | float):
+            return literal(obj), type(obj)
+        code, t = self.expr(e.value)
+        if not _is_namedtuple(t):
+            raise self.fail(e, f"attribute {e.attr} of a {t}")
+        ft = dict(_fields(t)).get(e.attr)
+        if ft is None:
+            raise self.fail(e, f"{t.__name__} has no field {e.attr}")
+        return f"{code}.{e.attr}", ft
+
+    def _unary(self, e: ast.UnaryOp) -> tuple[str, Any]:
+        code, t = self.expr(e.operand)
+        if isinstance(e.op, ast.USub) and t in (float, int):
+            return f"(-{code})", t
+        if isinstance(e.op, ast.UAdd) and t in (float, int):
+            return code, t
+        if isinstance(e.op, ast.Not) and t is bool:
+            return f"(!{code})", bool
+        raise self.fail(e, f"unary {type(e.op).__name__} on a {t}")
+
+    def _boolop(self, e: ast.BoolOp) -> tuple[str, Any]:
+        parts = [self.expr(v) for v in e.values]
+        if any(t is not bool for _, t in parts):
+            raise self.fail(e, "and/or of non-bools")
+        op = " && " if isinstance(e.op, ast.And) else " || "
+        return "(" + op.join(c for c, _ in parts) + ")", bool
+
+    def _compare(self, e: ast.Compare) -> tuple[str, Any]:
+        const = self.constant_test(e)
+        if const is not None:
+            return literal(const), bool
+        left, lt = self.expr(e.left)
+        terms = []
+        for op, right in zip(e.ops, e.comparators, strict=True):
+            cop = _CMPOPS.get(type(op))
+            rc, rt = self.expr(right)
+            if cop is None or not (_numeric(lt) and _numeric(rt)):
+                raise self.fail(e, f"comparison {type(op).__name__} of {lt} and {rt}")
+            terms.append(f"({left} {cop} {rc})")
+            left, lt = rc, rt
+        return "(" + " && ".join(terms) + ")", bool
+
+    def _ifexp(self, e: ast.IfExp) -> tuple[str, Any]:
+        test, tt = self.expr(e.test)
+        body, bt = self.expr(e.body)
+        other, ot = self.expr(e.orelse)
+        if tt is not bool:
+            raise self.fail(e, "a conditional on a non-bool")
+        if bt is not ot:
+            if not (_numeric(bt) and _numeric(ot)):
+                raise self.fail(e, f"a conditional of a {bt} and a {ot}")
+            bt = float
+            body = body if bt is float else f"(double)({body})"
+        return f"({test} ? {body} : {other})", bt
+
+    def binop(self, e: ast.BinOp) -> tuple[str, Any]:
+        (a, at), (b, bt) = self.expr(e.left), self.expr(e.right)
+        t = _arith(at, bt)
+        if isinstance(e.op, ast.Div):
+            return f"((double)({a}) / (double)({b}))", float
+        if isinstance(e.op, ast.FloorDiv):
+            if t is not int:
+                raise self.fail(e, "// of floats")
+            return f"as_floordiv_i({a}, {b})", int
+        if isinstance(e.op, ast.Mod):
+            return (f"as_mod_i({a}, {b})", int) if t is int else (f"as_mod_d({a}, {b})", float)
+        op = _BINOPS.get(type(e.op))
+        if op is None:
+            raise self.fail(e, f"the operator {type(e.op).__name__}")
+        if t is float and (at is int or bt is int):
+            a = a if at is float else f"(double)({a})"
+            b = b if bt is float else f"(double)({b})"
+        return f"({a} {op} {b})", t
+
+    def subscript(self, e: ast.Subscript) -> tuple[str, Any]:
+        code, t = self.expr(e.value)
+        idx = e.slice
+        if t is np.ndarray:
+            if isinstance(idx, ast.Tuple):
+                if len(idx.elts) != 2:
+                    raise self.fail(e, "an array index of more than two dimensions")
+                (i, it), (j, jt) = self.expr(idx.elts[0]), self.expr(idx.elts[1])
+                if it is not int or jt is not int:
+                    raise self.fail(e, "a non-int array index")
+                return f"{code}.data[({i}) * {code}.cols + ({j})]", float
+            i, it = self.expr(idx)
+            if it is not int:
+                raise self.fail(e, "a non-int array index")
+            return f"{code}.data[{i}]", float
+        if _is_record(t) and isinstance(idx, ast.Constant) and isinstance(idx.value, int):
+            flds = _fields(t)
+            if not 0 <= idx.value < len(flds):
+                raise self.fail(e, f"index {idx.value} of a {t}")
+            name, ft = flds[idx.value]
+            return f"{code}.{name}", ft
+        raise self.fail(e, f"subscript of a {t}")
+
+    def record_literal(self, t: Any, args: list[ast.expr], node: ast.AST) -> str:
+        flds = _fields(t)
+        if len(args) != len(flds):
+            raise self.fail(node, f"{len(args)} values for {_c_type(t)}")
+        vals = []
+        for a, (_, ft) in zip(args, flds, strict=True):
+            code, at = self.expr(a)
+            if at is not ft and not (ft is float and at is int):
+                raise self.fail(a, f"a {at} where {_c_type(t)} holds a {ft}")
+            vals.append(f"(double)({code})" if ft is float and at is int else code)
+        self._register(t)
+        return f"(({_c_type(t)}){{{', '.join(vals)}}})"
+
+    def call(self, e: ast.Call) -> tuple[str, Any]:
+        obj = self.resolve(e.func)
+        if _is_namedtuple(obj):
+            return self._record_call(obj, e)
+        if obj in (abs, min, max):
+            return self._builtin_call(obj, e)
+        if obj is mathfn.tanh or (isinstance(obj, types.BuiltinFunctionType)
+                                  and getattr(obj, "__module__", None) == "math"):
+            return self._math_call(obj, e)
+        if isinstance(obj, types.FunctionType) and obj.__module__.startswith("azimuthsim."):
+            return self._function_call(obj, e)
+        raise self.fail(e, f"the call of {self.dotted(e.func) or 'an expression'}")
+
+    def _record_call(self, cls: Any, e: ast.Call) -> tuple[str, Any]:
+        if not e.keywords:
+            return self.record_literal(cls, list(e.args), e), cls
+        order = list(cls._fields)
+        given: dict[str, ast.expr] = dict(zip(order, e.args, strict=False))
+        given.update({k.arg: k.value for k in e.keywords if k.arg is not None})
+        if set(given) != set(order):
+            raise self.fail(e, f"{cls.__name__}(...) without every field")
+        return self.record_literal(cls, [given[n] for n in order], e), cls
+
+    def _builtin_call(self, fn: Any, e: ast.Call) -> tuple[str, Any]:
+        if e.keywords:
+            raise self.fail(e, f"{fn.__name__} with keywords")
+        parts = [self.expr(a) for a in e.args]
+        if fn is abs:
+            if len(parts) != 1 or parts[0][1] not in (float, int):
+                raise self.fail(e, "abs of this")
+            c, t = parts[0]
+            return (f"fabs({c})", float) if t is float else (f"llabs({c})", int)
+        if len(parts) != 2:
+            raise self.fail(e, f"{fn.__name__} of {len(parts)} arguments")
+        t = _arith(parts[0][1], parts[1][1])
+        args = [c if ct is t else f"(double)({c})" for c, ct in parts]
+        return f"as_{fn.__name__}_{'d' if t is float else 'i'}({args[0]}, {args[1]})", t
+
+    def _math_call(self, fn: Any, e: ast.Call) -> tuple[str, Any]:
+        fname = "tanh" if fn is mathfn.tanh else fn.__name__
+        if fname not in _MATH_CALLS or e.keywords:
+            raise self.fail(e, f"math.{fname}")
+        cfn, rt = _MATH_CALLS[fname]
+        args = []
+        for a in e.args:
+            c, t = self.expr(a)
+            args.append(c if t is float else f"(double)({c})")
+        return f"{cfn}({', '.join(args)})", rt
+
+    def _function_call(self, fn: Callable[..., Any], e: ast.Call) -> tuple[str, Any]:
+        g = self.tr._function(fn)
+        sig = inspect.signature(g.py)
+        bound = sig.bind(*e.args, **{k.arg: k.value for k in e.keywords if k.arg})
+        args = []
+        for pname, ptype in g.params:
+            node = bound.arguments.get(pname)
+            if node is None:
+                default = sig.parameters[pname].default
+                if default is inspect.Parameter.empty:
+                    raise self.fail(e, f"{pname} missing")
+                args.append(literal(default))
+                continue
+            c, t = self.expr(node)
+            if t is not ptype and not (ptype is float and _numeric(t)):
+                raise self.fail(node, f"a {t} passed as {pname}: {ptype}")
+            args.append(f"(double)({c})" if ptype is float and t is not float else c)
+        for pname in g.pruned:
+            node = bound.arguments.get(pname)
+            if node is not None and not (isinstance(node, ast.Constant) and node.value is None):
+                raise self.fail(e, f"passing {pname} (a Python-only argument)")
+        return f"{g.cname}({', '.join(args)})", g.returns
+
+
+def kernel_source(roots: tuple[Callable[..., Any], ...] = ROOTS) -> str:
+    """``azimuthsim_kernel.h``: the structs and functions of ``roots`` and all they call."""
+    return Translator(roots).source()
+
+
+def translated_functions(roots: tuple[Callable[..., Any], ...] = ROOTS
+                         ) -> dict[str, Callable[..., Any]]:
+    """C name -> the Python function it is translated from (for the equivalence tests)."""
+    return {f.cname: f.py for f in Translator(roots).order}

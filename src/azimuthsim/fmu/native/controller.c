@@ -1,0 +1,364 @@
+/* controller.c: the FMI 2.0 co-simulation functions of the native AzimuthController FMU.
+
+   The semantics are those of src/azimuthsim/fmu/slaves.py::AzimuthController and
+   fmu/core.py::ControllerCore / controller_command: a sampled map. Its outputs are the outer
+   command (the generated as_outer_command, slewing_system.py::outer_command) for the inputs
+   set now (direct feedthrough, recomputed at every set), the last accepted one while an input
+   or the parameters are refused; a step must be a whole multiple of outer_period_s (at most
+   1 000 000 of them), and is refused (fmi2Discard) while an input or the command it gives is
+   not finite. No equation is written here. */
+#include "fmi2_common.h"
+
+typedef struct as_controller {
+    as_common base; /* first member: an as_common * is an as_controller * */
+    as_OuterCommand command; /* the outputs: the command for the last inputs accepted */
+} as_controller;
+
+/* ------------------------------------------------------------------ mirrors of Python */
+
+/* fmu/core.py::controller_command (slewing_system.py::outer_update with pd_controller.py::
+   gain_sets): the command for the inputs; 0 with the message when refused. */
+static int controller_command(const double *v, as_OuterCommand *out, char *msg, size_t n) {
+    as_Gains near, far;
+    as_OuterCommand c;
+    double setpoint = v[AS_VR_azimuth_setpoint_rad], theta = v[AS_VR_motor_angle_rad];
+    char t[40], u[40];
+    if (!as_check_finite("azimuth_setpoint_rad", setpoint, "rad", msg, n) ||
+        !as_check_finite("motor_angle_rad", theta, "rad", msg, n))
+        return 0;
+    near.kp_rad_per_rad = v[AS_VR_controller_kp_near_rad_per_rad];
+    near.kd_rad_s_per_rad = v[AS_VR_controller_kd_near_rad_s_per_rad];
+    far.kp_rad_per_rad = v[AS_VR_controller_kp_far_rad_per_rad];
+    far.kd_rad_s_per_rad = v[AS_VR_controller_kd_far_rad_s_per_rad];
+    c = as_outer_command(setpoint, theta, v[AS_VR_optimize] != 0.0, v[AS_VR_motor_gear_ratio],
+                         v[AS_VR_controller_schedule_threshold_rad], near, far);
+    if (!(isfinite(c.motor_angle_target_rad) && isfinite(c.delta_beta_rad) &&
+          isfinite(c.gains.kp_rad_per_rad) && isfinite(c.gains.kd_rad_s_per_rad))) {
+        snprintf(msg, n, "motor_angle_rad = %s rad with azimuth_setpoint_rad = %s rad gives a "
+                 "non-finite command: allowed inputs whose motor-angle target is a finite "
+                 "number", as_repr(theta, t), as_repr(setpoint, u));
+        return 0;
+    }
+    *out = c;
+    return 1;
+}
+
+/* ------------------------------------------------------------------ hooks */
+
+static double as_model_output(const as_common *b, fmi2ValueReference vr) {
+    const as_OuterCommand *c = &((const as_controller *)b)->command;
+    switch (vr) {
+    case AS_VR_motor_angle_target_rad: return c->motor_angle_target_rad;
+    case AS_VR_kp_rad_per_rad: return c->gains.kp_rad_per_rad;
+    case AS_VR_kd_rad_s_per_rad: return c->gains.kd_rad_s_per_rad;
+    case AS_VR_delta_beta_rad: return c->delta_beta_rad;
+    default: return NAN;
+    }
+}
+
+/* slaves.py::AzimuthController._update_command: the command for the inputs and parameters as
+   set now; the last one kept while an input (logged, with status warning: the set itself is
+   accepted and the next step is refused) or the parameters (silently) are refused. */
+static void update_command(as_controller *m, int log) {
+    char msg[AS_MSG];
+    if (!m->base.initialized && as_check_schema(&m->base, msg, sizeof msg)) return;
+    if (!controller_command(m->base.values, &m->command, msg, sizeof msg) && log)
+        as_log(&m->base, fmi2Warning, AS_LOG_WARNING, "%s; the outputs keep their last values "
+               "and the next step is refused", msg);
+}
+
+static void as_model_changed(as_common *b, int parameters, int inputs) {
+    (void)parameters;
+    update_command((as_controller *)b, inputs);
+}
+
+static void as_model_reset(as_common *b) {
+    as_controller *m = (as_controller *)b;
+    m->command.motor_angle_target_rad = NAN;
+    m->command.delta_beta_rad = NAN;
+    m->command.gains.kp_rad_per_rad = NAN;
+    m->command.gains.kd_rad_s_per_rad = NAN;
+    update_command(m, 0);
+}
+
+/* ------------------------------------------------------------------ init and step */
+
+static fmi2Status exit_initialization(as_controller *m) {
+    as_common *b = &m->base;
+    const double *v = b->values;
+    char msg[AS_MSG];
+    int64_t outer_ns, start_ns;
+    as_call(b, "fmi2ExitInitializationMode()");
+    if (!as_expect(b, "fmi2ExitInitializationMode", AS_IN(AS_INITIALIZATION),
+                   "in initialization mode"))
+        return fmi2Error;
+    /* slaves.py::_exit_initialization: params_from_dict, then ControllerCore.create */
+    if (as_check_schema(b, msg, sizeof msg) ||
+        !as_check_period(v[AS_VR_outer_period_s], "outer_period_s", msg, sizeof msg) ||
+        !as_seconds_to_ns(v[AS_VR_outer_period_s], "outer_period_s", &outer_ns, msg,
+                          sizeof msg) ||
+        !as_time_to_ns(b->start_time_s, "start time", &start_ns, msg, sizeof msg))
+        return as_fail(b, "parameters refused: %s", msg);
+    b->start_ns = start_ns;
+    b->period_ns = outer_ns;
+    b->tick = 0;
+    b->initialized = 1;
+    b->phase = AS_STEPPING;
+    update_command(m, 0); /* an input refused: the next step says so */
+    return fmi2OK;
+}
+
+/* core.py::ControllerCore.step */
+static fmi2Status do_step(as_controller *m, fmi2Real t, fmi2Real h) {
+    as_common *b = &m->base;
+    char msg[AS_MSG], ts[40], hs[40];
+    int64_t n, time_ns, end_ns;
+    as_OuterCommand c;
+    if (b->log_calls) /* the texts only when they are logged: a step formats nothing */
+        as_call(b, "fmi2DoStep(currentCommunicationPoint = %s, communicationStepSize = %s)",
+                as_repr(t, ts), as_repr(h, hs));
+    if (!as_expect(b, "fmi2DoStep", AS_IN(AS_STEPPING), "stepping")) return fmi2Error;
+    time_ns = b->start_ns + b->tick * b->period_ns;
+    if (!as_whole_steps(h, b->period_ns, "outer period", &n, msg, sizeof msg) ||
+        !as_end_time(time_ns, n, b->period_ns, h, &end_ns, msg, sizeof msg) ||
+        !as_check_time(t, time_ns, msg, sizeof msg) ||
+        !controller_command(b->values, &c, msg, sizeof msg))
+        return as_discard(b, "step at t = %s s refused: %s", as_repr(t, ts), msg);
+    (void)end_ns;
+    m->command = c;
+    b->tick += n;
+    return fmi2OK;
+}
+
+/* ------------------------------------------------------------------ FMI 2.0 functions */
+
+#define AS_SELF(c) ((as_common *)(c))
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[]) {
+    if (c == NULL) return fmi2Error;
+    return as_set_debug_logging(AS_SELF(c), loggingOn, nCategories, categories);
+}
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation,
+                              const fmi2CallbackFunctions *functions, fmi2Boolean visible,
+                              fmi2Boolean loggingOn) {
+    (void)fmuResourceLocation; /* the parameters are compiled in: no resource is read */
+    (void)visible;
+    return (fmi2Component)as_instantiate(sizeof(as_controller), instanceName, fmuType, fmuGUID,
+                                         functions, loggingOn);
+}
+
+void fmi2FreeInstance(fmi2Component c) {
+    as_controller *m = (as_controller *)c;
+    if (m == NULL) return;
+    as_call(&m->base, "fmi2FreeInstance()");
+    as_free_common(&m->base);
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
+                               fmi2Real tolerance, fmi2Real startTime,
+                               fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+    if (c == NULL) return fmi2Error;
+    return as_setup_experiment(AS_SELF(c), toleranceDefined, tolerance, startTime,
+                               stopTimeDefined, stopTime);
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+    if (c == NULL) return fmi2Error;
+    return as_enter_initialization(AS_SELF(c));
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    if (c == NULL) return fmi2Error;
+    return exit_initialization((as_controller *)c);
+}
+
+fmi2Status fmi2Terminate(fmi2Component c) {
+    if (c == NULL) return fmi2Error;
+    return as_terminate(AS_SELF(c));
+}
+
+fmi2Status fmi2Reset(fmi2Component c) {
+    if (c == NULL) return fmi2Error;
+    return as_reset(AS_SELF(c));
+}
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       fmi2Real value[]) {
+    if (c == NULL) return fmi2Error;
+    return as_get(AS_SELF(c), "fmi2GetReal", AS_REAL, vr, nvr, value);
+}
+
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Integer value[]) {
+    if (c == NULL) return fmi2Error;
+    return as_get(AS_SELF(c), "fmi2GetInteger", AS_INTEGER, vr, nvr, value);
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Boolean value[]) {
+    if (c == NULL) return fmi2Error;
+    return as_get(AS_SELF(c), "fmi2GetBoolean", AS_BOOLEAN, vr, nvr, value);
+}
+
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                         fmi2String value[]) {
+    if (c == NULL) return fmi2Error;
+    return as_get_string(AS_SELF(c), vr, nvr, value);
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       const fmi2Real value[]) {
+    if (c == NULL) return fmi2Error;
+    return as_set(AS_SELF(c), "fmi2SetReal", AS_REAL, vr, nvr, value);
+}
+
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Integer value[]) {
+    if (c == NULL) return fmi2Error;
+    return as_set(AS_SELF(c), "fmi2SetInteger", AS_INTEGER, vr, nvr, value);
+}
+
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Boolean value[]) {
+    if (c == NULL) return fmi2Error;
+    return as_set(AS_SELF(c), "fmi2SetBoolean", AS_BOOLEAN, vr, nvr, value);
+}
+
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                         const fmi2String value[]) {
+    if (c == NULL) return fmi2Error;
+    return as_set_string(AS_SELF(c), vr, nvr, value);
+}
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    (void)FMUstate;
+    if (c == NULL) return fmi2Error;
+    return as_unsupported(AS_SELF(c), "fmi2GetFMUstate", "canGetAndSetFMUstate=\"false\"");
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
+    (void)FMUstate;
+    if (c == NULL) return fmi2Error;
+    return as_unsupported(AS_SELF(c), "fmi2SetFMUstate", "canGetAndSetFMUstate=\"false\"");
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    (void)FMUstate;
+    if (c == NULL) return fmi2Error;
+    return as_unsupported(AS_SELF(c), "fmi2FreeFMUstate", "canGetAndSetFMUstate=\"false\"");
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
+    (void)FMUstate;
+    (void)size;
+    if (c == NULL) return fmi2Error;
+    return as_unsupported(AS_SELF(c), "fmi2SerializedFMUstateSize",
+                          "canSerializeFMUstate=\"false\"");
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serialized[],
+                                 size_t size) {
+    (void)FMUstate;
+    (void)serialized;
+    (void)size;
+    if (c == NULL) return fmi2Error;
+    return as_unsupported(AS_SELF(c), "fmi2SerializeFMUstate",
+                          "canSerializeFMUstate=\"false\"");
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serialized[], size_t size,
+                                   fmi2FMUstate *FMUstate) {
+    (void)serialized;
+    (void)size;
+    (void)FMUstate;
+    if (c == NULL) return fmi2Error;
+    return as_unsupported(AS_SELF(c), "fmi2DeSerializeFMUstate",
+                          "canSerializeFMUstate=\"false\"");
+}
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[],
+                                        size_t nUnknown, const fmi2ValueReference vKnown_ref[],
+                                        size_t nKnown, const fmi2Real dvKnown[],
+                                        fmi2Real dvUnknown[]) {
+    (void)vUnknown_ref;
+    (void)nUnknown;
+    (void)vKnown_ref;
+    (void)nKnown;
+    (void)dvKnown;
+    (void)dvUnknown;
+    if (c == NULL) return fmi2Error;
+    return as_unsupported(AS_SELF(c), "fmi2GetDirectionalDerivative",
+                          "providesDirectionalDerivative=\"false\"");
+}
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                       size_t nvr, const fmi2Integer order[],
+                                       const fmi2Real value[]) {
+    (void)vr;
+    (void)nvr;
+    (void)order;
+    (void)value;
+    if (c == NULL) return fmi2Error;
+    return as_unsupported(AS_SELF(c), "fmi2SetRealInputDerivatives",
+                          "canInterpolateInputs=\"false\"");
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                        size_t nvr, const fmi2Integer order[],
+                                        fmi2Real value[]) {
+    (void)vr;
+    (void)nvr;
+    (void)order;
+    (void)value;
+    if (c == NULL) return fmi2Error;
+    return as_unsupported(AS_SELF(c), "fmi2GetRealOutputDerivatives",
+                          "maxOutputDerivativeOrder=\"0\"");
+}
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
+                      fmi2Real communicationStepSize,
+                      fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
+    (void)noSetFMUStatePriorToCurrentPoint;
+    fmi2Status status;
+    if (c == NULL) return fmi2Error;
+    status = do_step((as_controller *)c, currentCommunicationPoint, communicationStepSize);
+    AS_SELF(c)->step_discarded = status == fmi2Discard;
+    return status;
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c) {
+    if (c == NULL) return fmi2Error;
+    return as_unsupported(AS_SELF(c), "fmi2CancelStep",
+                          "fmi2DoStep never returns fmi2Pending: there is no step to cancel");
+}
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
+    if (c == NULL) return fmi2Error;
+    return as_get_status(AS_SELF(c), s, value);
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
+    if (c == NULL) return fmi2Error;
+    return as_get_real_status(AS_SELF(c), s, value);
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
+    if (c == NULL) return fmi2Error;
+    return as_get_integer_status(AS_SELF(c), s, value);
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
+    if (c == NULL) return fmi2Error;
+    return as_get_boolean_status(AS_SELF(c), s, value);
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
+    if (c == NULL) return fmi2Error;
+    return as_get_string_status(AS_SELF(c), s, value);
+}

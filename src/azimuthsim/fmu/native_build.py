@@ -1,0 +1,355 @@
+"""Native FMUs: C binaries for linux64 and win64 that need no Python on the host.
+
+``build_native_fmu(kind, params, out_dir)`` writes ``AzimuthThruster.fmu`` or
+``AzimuthController.fmu`` (and its ``_OspModelDescription.xml`` beside it, all or nothing):
+
+1. the sources, in a temporary folder:
+
+   * ``azimuthsim_kernel.h``: the physics, translated from the package's Python
+     (:mod:`azimuthsim.fmu.cgen`; no equation is written in C by hand);
+   * ``azimuthsim_model.h``: the variable table (names, kinds, causalities, units, start
+     values from the parameter set, the schema's allowed ranges), from
+     :mod:`azimuthsim.fmu.variables`, and the model's GUID;
+   * the FMI glue (``native/thruster.c`` or ``native/controller.c`` with
+     ``native/fmi2_common.h``: the state machine, the checks of a step, the logging) and the
+     FMI 2.0 headers of the Modelica Association (``native/include``, 2-clause BSD);
+
+2. the binaries: ``binaries/linux64/<Name>.so`` with the system's C compiler (``$CC``, else
+   ``cc`` or ``gcc``) and ``binaries/win64/<Name>.dll`` with MinGW-w64
+   (``x86_64-w64-mingw32-gcc``; Debian: ``apt-get install gcc-mingw-w64-x86-64``), both with
+   :data:`CFLAGS` (no fast-math, no contraction of a*b + c: the IEEE operations of CPython);
+3. ``modelDescription.xml`` written here from the same variable tables (units, exact start
+   values, ranges, ``ModelStructure``, the log categories the glue uses), the C sources under
+   ``sources/`` (``SourceFiles``: a tool on another platform can compile them), and
+   ``resources/`` with the parameter set it was built from and the build information.
+
+A missing compiler is an :class:`~azimuthsim.errors.InputError` that says which package to
+install; ``cross=False`` (``azimuthsim fmu build --no-win64``) builds the Linux binary only.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io as _io
+import json
+import os
+import shutil
+import subprocess
+import tempfile
+import uuid
+import xml.etree.ElementTree as ET
+import zipfile
+from importlib import resources
+from pathlib import Path
+from typing import Literal
+
+import azimuthsim
+from azimuthsim import io
+from azimuthsim.errors import InputError
+from azimuthsim.fmu.build import (
+    FmuKind,
+    fmu_file_name,
+    osp_model_description,
+    osp_model_description_path,
+    unit_definitions,
+)
+from azimuthsim.fmu.cgen import kernel_source, literal
+from azimuthsim.fmu.variables import (
+    CONTROLLER_VARIABLES,
+    DIMENSIONLESS,
+    SCENARIO_DEFAULTS,
+    THRUSTER_VARIABLES,
+    FmuVariable,
+    base_unit_exponents,
+    start_value,
+)
+from azimuthsim.params import SlewingParams, load_params, params_to_toml
+from azimuthsim.params.schema import SECTIONS, describe_range
+from azimuthsim.slewing.plant import INTEGRATOR_CODES
+
+Target = Literal["linux64", "win64"]
+Runtime = Literal["native", "python"]
+RUNTIMES: tuple[Runtime, ...] = ("native", "python")
+
+CFLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-fno-fast-math", "-Wall", "-Wextra",
+          "-Werror")
+"""Compiler flags of both binaries. ``-ffp-contract=off``: a*b + c stays two roundings, as in
+CPython (GCC contracts by default outside ISO mode); no ``-ffast-math`` family flag."""
+
+LOG_CATEGORIES = (
+    ("logStatusWarning", "messages with status fmi2Warning"),
+    ("logStatusDiscard", "a step refused with fmi2Discard, and why"),
+    ("logStatusError", "a call answered fmi2Error, and why (the instance is then in the "
+                       "error state: only getters, fmi2Reset, fmi2Terminate and "
+                       "fmi2FreeInstance are allowed)"),
+    ("logStatusFatal", "messages with status fmi2Fatal"),
+    ("logCalls", "every FMI call (debug logging)"),
+)
+"""The log categories the C glue logs with, in this order (``fmi2SetDebugLogging``); the model
+header gives the glue their names and one ``AS_LOG_<KEY>`` index each (:data:`LOG_KEYS`)."""
+
+LOG_KEYS = ("WARNING", "DISCARD", "ERROR", "FATAL", "CALLS")
+"""The glue's name of each of :data:`LOG_CATEGORIES` (``AS_LOG_WARNING`` ...), in order."""
+
+_NAMES: dict[str, tuple[str, str, tuple[FmuVariable, ...]]] = {
+    "thruster": ("AzimuthThruster", "thruster.c", THRUSTER_VARIABLES),
+    "controller": ("AzimuthController", "controller.c", CONTROLLER_VARIABLES),
+}
+_DESCRIPTIONS = {
+    "thruster": ("Hydraulic slewing of one azimuth thruster (swash-plate pump, motors, gear; PD "
+                 "eq. 11 at the inner period; optional outer loop eqs. 10, 12-14 inside); "
+                 "native binaries"),
+    "controller": ("Outer loop of the hydraulic slewing controller: shortest-direction "
+                   "optimizer (eq. 10), motor-angle target (eq. 14), gain schedule (eq. 12); "
+                   "native binaries"),
+}
+_KIND_CODE = {"real": "AS_REAL", "integer": "AS_INTEGER", "boolean": "AS_BOOLEAN"}
+_CAUSALITY_CODE = {"parameter": "AS_PARAMETER", "input": "AS_INPUT", "output": "AS_OUTPUT"}
+_GLUE_FILES = ("fmi2_common.h",)
+_FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+
+COMPILERS: dict[Target, tuple[str, ...]] = {
+    "linux64": ("cc", "gcc"),
+    "win64": ("x86_64-w64-mingw32-gcc",),
+}
+_INSTALL_HINT: dict[Target, str] = {
+    "linux64": "a C compiler (Debian: apt-get install gcc)",
+    "win64": "MinGW-w64 (Debian: apt-get install gcc-mingw-w64-x86-64), or build with "
+             "--no-win64",
+}
+
+
+def model_identifier(kind: FmuKind) -> str:
+    return _NAMES[kind][0]
+
+
+def _variables(kind: FmuKind) -> tuple[FmuVariable, ...]:
+    return _NAMES[kind][2]
+
+
+def _range(v: FmuVariable) -> tuple[float, float, bool, bool] | None:
+    if not v.is_schema_parameter:
+        return None
+    section, name = v.section_field
+    by_name = {f.name: f for f in dataclasses.fields(SECTIONS[section])}  # type: ignore[arg-type]
+    rng: tuple[float, float, bool, bool] = by_name[name].metadata["range"]
+    return rng
+
+
+def _c_string(text: str) -> str:
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def model_header(kind: FmuKind, p: SlewingParams, guid: str) -> str:
+    """``azimuthsim_model.h``: the variable table of the glue (value reference = index)."""
+    name, _, variables = _NAMES[kind]
+    rows, defines = [], []
+    for vr, v in enumerate(variables):
+        start = start_value(v, p, kind)
+        start_c = "NAN" if start is None else literal(float(start))
+        rng = _range(v)
+        if rng is None:
+            lo, hi, lo_open, hi_open, allowed, has = 0.0, 0.0, False, False, "", 0
+        else:
+            lo, hi, lo_open, hi_open = rng
+            allowed, has = describe_range(rng), 1
+        rows.append(f"    {{{_c_string(v.name)}, {_KIND_CODE[v.kind]}, "
+                    f"{_CAUSALITY_CODE[v.causality]}, {_c_string(v.unit)}, {start_c}, {has}, "
+                    f"{literal(float(lo))}, {literal(float(hi))}, {int(lo_open)}, "
+                    f"{int(hi_open)}, {_c_string(allowed)}}}, /* vr {vr} */")
+        defines.append(f"#define AS_VR_{v.name.replace('.', '_')} {vr}")
+    categories = ", ".join(_c_string(c) for c, _ in LOG_CATEGORIES)
+    return "\n".join([
+        f"/* azimuthsim_model.h of {name}: GENERATED by azimuthsim.fmu.native_build from "
+        "azimuthsim.fmu.variables and the parameter set",
+        f"   {p.name!r} (azimuthsim {azimuthsim.__version__}). Do not edit. */",
+        "#ifndef AZIMUTHSIM_MODEL_H", "#define AZIMUTHSIM_MODEL_H", "#include <math.h>",
+        f"#define AS_MODEL_IDENTIFIER {_c_string(name)}",
+        f"#define AS_GUID {_c_string(guid)}",
+        f"#define AS_INTEGRATOR {literal(INTEGRATOR_CODES[p.numerics.integrator])}",
+        f"#define AS_N_LOG_CATEGORIES {len(LOG_CATEGORIES)}",
+        "enum { " + ", ".join(f"AS_LOG_{k} = {i}" for i, k in enumerate(LOG_KEYS)) + " };",
+        f"static const char *const AS_LOG_CATEGORIES[AS_N_LOG_CATEGORIES] = {{{categories}}};",
+        "enum { AS_REAL = 0, AS_INTEGER = 1, AS_BOOLEAN = 2 };",
+        "enum { AS_PARAMETER = 0, AS_INPUT = 1, AS_OUTPUT = 2 };",
+        "typedef struct { const char *name; int kind; int causality; const char *unit; "
+        "double start; int has_range; double low; double high; int low_open; int high_open; "
+        "const char *allowed; } as_variable;",
+        f"#define AS_N_VARIABLES {len(variables)}",
+        "static const as_variable AS_VARIABLES[AS_N_VARIABLES] = {", *rows, "};", *defines,
+        "#endif /* AZIMUTHSIM_MODEL_H */", ""])
+
+
+def model_description(kind: FmuKind, p: SlewingParams, guid: str,
+                      sources: tuple[str, ...]) -> bytes:
+    """``modelDescription.xml`` of the native FMU (FMI 2.0 co-simulation)."""
+    name, _, variables = _NAMES[kind]
+    step = SCENARIO_DEFAULTS["inner_period_s" if kind == "thruster" else "outer_period_s"]
+    root = ET.Element("fmiModelDescription", {
+        "fmiVersion": "2.0", "modelName": name, "guid": guid,
+        "description": _DESCRIPTIONS[kind], "author": "azimuthsim", "license": "MIT",
+        "version": azimuthsim.__version__,
+        "generationTool": f"azimuthsim {azimuthsim.__version__} (azimuthsim.fmu.native_build)",
+        "variableNamingConvention": "structured", "numberOfEventIndicators": "0"})
+    cosim = ET.SubElement(root, "CoSimulation", {
+        "modelIdentifier": name, "needsExecutionTool": "false",
+        "canHandleVariableCommunicationStepSize": "true", "canInterpolateInputs": "false",
+        "maxOutputDerivativeOrder": "0", "canRunAsynchronuously": "false",
+        "canBeInstantiatedOnlyOncePerProcess": "false",
+        "canNotUseMemoryManagementFunctions": "false", "canGetAndSetFMUstate": "false",
+        "canSerializeFMUstate": "false", "providesDirectionalDerivative": "false"})
+    files = ET.SubElement(cosim, "SourceFiles")
+    for s in sources:
+        if s.endswith(".c"):
+            ET.SubElement(files, "File", {"name": s})
+    used = {v.unit for v in variables if v.kind == "real"} - {DIMENSIONLESS}
+    root.append(unit_definitions({u: base_unit_exponents(u) for u in used}))
+    cats = ET.SubElement(root, "LogCategories")
+    for cat, text in LOG_CATEGORIES:
+        ET.SubElement(cats, "Category", {"name": cat, "description": text})
+    ET.SubElement(root, "DefaultExperiment", {"startTime": "0.0", "stepSize": repr(step)})
+    mv = ET.SubElement(root, "ModelVariables")
+    for vr, v in enumerate(variables):
+        attrs = {"name": v.name, "valueReference": str(vr), "description": v.description,
+                 "causality": v.causality}
+        if v.causality == "parameter":
+            attrs["variability"] = "fixed"
+        else:
+            attrs["variability"] = "continuous" if v.kind == "real" else "discrete"
+        if v.causality == "output":
+            attrs["initial"] = "calculated"
+        sv = ET.SubElement(mv, "ScalarVariable", attrs)
+        typ: dict[str, str] = {}
+        start = start_value(v, p, kind)
+        if start is not None:
+            typ["start"] = ("true" if start else "false") if v.kind == "boolean" else (
+                str(int(start)) if v.kind == "integer" else repr(float(start)))
+        if v.kind == "real" and v.unit != DIMENSIONLESS:
+            typ["unit"] = v.unit
+        if v.name == "healthy_motors":
+            typ.update(min="1", max=str(p.motor.motors_installed))
+        ET.SubElement(sv, v.kind.capitalize(), typ)
+    structure = ET.SubElement(root, "ModelStructure")
+    index = {v.name: i + 1 for i, v in enumerate(variables)}
+    inputs = " ".join(str(index[v.name]) for v in variables if v.causality == "input")
+    feedthrough = kind == "controller"
+    out_el = ET.SubElement(structure, "Outputs")
+    init_el = ET.SubElement(structure, "InitialUnknowns")
+    for v in variables:
+        if v.causality == "output":
+            ET.SubElement(out_el, "Unknown", {"index": str(index[v.name]),
+                                              "dependencies": inputs if feedthrough else ""})
+            ET.SubElement(init_el, "Unknown", {"index": str(index[v.name])})
+    ET.indent(root)
+    return bytes(ET.tostring(root, encoding="UTF-8", xml_declaration=True))
+
+
+def model_guid(kind: FmuKind, p: SlewingParams) -> str:
+    """A GUID fixed by what the FMU is (its variables, start values, version): the same
+    build gives the same GUID, a different one another."""
+    text = model_description(kind, p, "", ()) + model_header(kind, p, "").encode()
+    return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "azimuthsim:" + text.hex())) + "}"
+
+
+def native_dir() -> Path:
+    """The folder of the hand-written C glue and the FMI headers (package data)."""
+    return Path(str(resources.files("azimuthsim.fmu") / "native"))
+
+
+def write_native_sources(kind: FmuKind, params: SlewingParams | str | Path,
+                         out_dir: Path) -> tuple[str, ...]:
+    """Write every source of the ``kind`` FMU into ``out_dir``; returns their names."""
+    p = params if isinstance(params, SlewingParams) else load_params(params)
+    out_dir = Path(out_dir)
+    glue = _NAMES[kind][1]
+    (out_dir / "azimuthsim_kernel.h").write_text(kernel_source(), "utf-8")
+    (out_dir / "azimuthsim_model.h").write_text(model_header(kind, p, model_guid(kind, p)),
+                                                "utf-8")
+    src = native_dir()
+    for f in (glue, *_GLUE_FILES):
+        shutil.copyfile(src / f, out_dir / f)
+    for f in _FMI_HEADERS:
+        shutil.copyfile(src / "include" / f, out_dir / f)
+    return (glue, *_GLUE_FILES, "azimuthsim_kernel.h", "azimuthsim_model.h", *_FMI_HEADERS)
+
+
+def find_compiler(target: Target) -> str:
+    """The compiler of ``target``: ``$CC`` for linux64 if set, else the first on PATH."""
+    if target == "linux64" and os.environ.get("CC"):
+        return os.environ["CC"]
+    for c in COMPILERS[target]:
+        found = shutil.which(c)
+        if found:
+            return found
+    raise InputError(f"no {target} C compiler found ({', '.join(COMPILERS[target])}): "
+                     f"install {_INSTALL_HINT[target]}")
+
+
+def compile_binary(target: Target, source: Path, out: Path) -> None:
+    """Compile one glue source (with its headers beside it) to a shared library."""
+    cc = find_compiler(target)
+    extra = ["-fPIC", "-shared"] if target == "linux64" else ["-shared", "-static-libgcc"]
+    cmd = [cc, *CFLAGS, *extra, "-I", str(source.parent), str(source), "-o", str(out), "-lm"]
+    done = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed:\n{done.stderr}")
+
+
+def win64_available() -> bool:
+    """Whether MinGW-w64 is on PATH (the win64 binary is built by default when it is)."""
+    return any(shutil.which(c) for c in COMPILERS["win64"])
+
+
+def build_fmu_with(runtime: Runtime, kind: FmuKind, params: SlewingParams | str | Path,
+                   out_dir: Path, *, win64: bool | None = None) -> Path:
+    """Build the ``kind`` FMU with either runtime: ``native`` (:func:`build_native_fmu`; win64
+    None: when MinGW-w64 is there) or ``python`` (pythonfmu, azimuthsim.fmu.build)."""
+    if runtime == "python":
+        from azimuthsim.fmu.build import build_fmu
+
+        return build_fmu(kind, params, out_dir)
+    if runtime != "native":
+        raise InputError(f"runtime {runtime!r}: allowed native, python")
+    return build_native_fmu(kind, params, out_dir,
+                            win64=win64_available() if win64 is None else win64)
+
+
+def build_native_fmu(kind: FmuKind, params: SlewingParams | str | Path, out_dir: Path, *,
+                     win64: bool = True) -> Path:
+    """Build the native ``kind`` FMU and its OspModelDescription into ``out_dir``."""
+    p = params if isinstance(params, SlewingParams) else load_params(params)
+    out_dir = Path(out_dir)
+    if not out_dir.is_dir():
+        raise InputError(f"output directory {out_dir} does not exist")
+    targets: tuple[Target, ...] = ("linux64", "win64") if win64 else ("linux64",)
+    for t in targets:
+        find_compiler(t)  # every compiler before any work
+    name = model_identifier(kind)
+    guid = model_guid(kind, p)
+    with tempfile.TemporaryDirectory(prefix="azimuthsim-native-") as tmp:
+        src = Path(tmp) / "sources"
+        src.mkdir()
+        sources = write_native_sources(kind, p, src)
+        binaries = {}
+        for t in targets:
+            suffix = ".so" if t == "linux64" else ".dll"
+            out = Path(tmp) / f"{name}{suffix}"
+            compile_binary(t, src / sources[0], out)
+            binaries[f"binaries/{t}/{name}{suffix}"] = out.read_bytes()
+        buf = _io.BytesIO()
+        with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+            z.writestr("modelDescription.xml", model_description(kind, p, guid, sources))
+            for arc, data in binaries.items():
+                z.writestr(arc, data)
+            for s in sources:
+                z.writestr(f"sources/{s}", (src / s).read_bytes())
+            z.writestr("resources/azimuthsim_params.toml", params_to_toml(p))
+            z.writestr("resources/azimuthsim_fmu.json", json.dumps(
+                {"azimuthsim_version": azimuthsim.__version__, "fmu": kind, "params": p.name,
+                 "runtime": "native", "platforms": list(targets)}, indent=2) + "\n")
+    target = out_dir / fmu_file_name(kind)
+    osp = osp_model_description(kind)
+    with io.atomic_files(target, osp_model_description_path(target)) as (fmu_tmp, osp_tmp):
+        fmu_tmp.write_bytes(buf.getvalue())
+        osp_tmp.write_bytes(osp)
+    return target
