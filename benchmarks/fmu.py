@@ -17,16 +17,14 @@ the process's CPU time (time.process_time: the host's and the FMU's, all threads
 * **libcosim per slave**: the same with MORE native controller FMUs instead (outer period set
   to the step: one ``outer_command`` a step, a few ns): what libcosim spends on any slave a step
   (its worker threads, the calls around ``fmi2DoStep``), whatever the FMU does;
-* **the FMU's own**: added less libcosim per slave: the CPU in the FMU's own calls.
+* **the FMU's own**: ``fmi2DoStep`` in a loop in a minimal C host compiled here
+  (:data:`C_HOST`), timed with the process CPU clock; the pythonfmu build with libpython
+  preloaded and azimuthsim on ``PYTHONPATH`` (docs/fmu.md). (Added less libcosim per slave is
+  the difference of two figures of about 5 us, too noisy for the native FMU's fraction of a
+  microsecond: it is not reported.)
 
-Both runtimes and the baseline are timed in this one process; the ratios are python / native.
-The final azimuths of the two runtimes are compared as well (the same doubles).
-
-"The FMU's own" from libcosim is the difference of two numbers of about 5 us and so only good
-to a few tenths of a microsecond. The FMU's own CPU is therefore also measured directly, in a
-minimal C host compiled here (:data:`C_HOST`): ``fmi2DoStep`` in a loop, timed with the process
-CPU clock, the pythonfmu build with libpython preloaded and azimuthsim on ``PYTHONPATH``
-(docs/fmu.md).
+All are timed in this one process; the ratios are python / native. The final azimuths of the
+two runtimes are compared as well (the same doubles).
 """
 
 from __future__ import annotations
@@ -214,13 +212,8 @@ def main(argv: list[str] | None = None) -> int:
                 result[f"{runtime}_final_azimuth_rad"] = azimuth
             per_slave = (base - result["native_cpu_s_1_instance"]) / (MORE * steps) * 1e6
             result["libcosim_per_slave_us_per_step"] = per_slave
-            for runtime in fmus:
-                result[f"{runtime}_own_us_per_step"] = (result[f"{runtime}_us_per_step"]
-                                                        - per_slave)
             result["ratio_added"] = (result["python_us_per_step"]
                                      / result["native_us_per_step"])
-            result["ratio_own"] = (result["python_own_us_per_step"]
-                                   / result["native_own_us_per_step"])
             for runtime, fmu in fmus.items():
                 result[f"{runtime}_c_host_us_per_step"] = c_host_us_per_step(
                     fmu, Path(tmp), step_s, 200_000 if runtime == "native" else 10_000)
@@ -232,15 +225,14 @@ def main(argv: list[str] | None = None) -> int:
             rows.append(result)
     print(f"thruster FMU ({PARAMS}) in libcosim, {duration_s:g} s simulated, CPU of "
           f"simulate_until, 1 and {1 + MORE} slaves, best of {repeats}; us per FMU step")
-    print("| step | libcosim per slave | native: added / own | python: added / own | "
-          "python / native: added / own |")
+    print("| step | libcosim per slave | native FMU added | python FMU added | "
+          "python / native |")
     print("|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['step_s']:g} s | {r['libcosim_per_slave_us_per_step']:.2f} | "
-              f"{r['native_us_per_step']:.2f} / {r['native_own_us_per_step']:.2f} | "
-              f"{r['python_us_per_step']:.1f} / {r['python_own_us_per_step']:.1f} | "
-              f"{r['ratio_added']:.0f}x / {r['ratio_own']:.0f}x |")
-    print("\nfmi2DoStep alone, in a minimal C host, us per step (best of 3)")
+              f"{r['native_us_per_step']:.2f} | {r['python_us_per_step']:.1f} | "
+              f"{r['ratio_added']:.0f}x |")
+    print("\nthe FMU's own CPU: fmi2DoStep alone in a minimal C host, us per step (best of 3)")
     print("| step | native | python | python / native |")
     print("|---|---|---|---|")
     for r in rows:

@@ -77,3 +77,20 @@ def test_advance_batch_equals_single_advances(reference_params: SlewingParams, n
                   substeps, copies)
     assert np.all(copies == copies[0])
     np.testing.assert_allclose(copies[0], expected[-1], rtol=RTOL, atol=RTOL * scale.max())
+
+
+def test_fmu_benchmark_runs_quick(tmp_path: Path) -> None:
+    """benchmarks/fmu.py at its quick size: both runtimes run in libcosim and in the C host, the
+    same final azimuth, and the ratios are those of the figures measured in the same run."""
+    out = tmp_path / "fmu.json"
+    res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "fmu.py"), "--quick",
+                          "--out", str(out)], capture_output=True, text=True, check=False,
+                         timeout=600)
+    assert res.returncode == 0, res.stderr
+    rows = json.loads(out.read_text())["rows"]
+    assert [r["step_s"] for r in rows] == [0.01, 0.04]
+    for r in rows:
+        assert r["same_final_azimuth"]
+        assert r["ratio_c_host"] == pytest.approx(
+            r["python_c_host_us_per_step"] / r["native_c_host_us_per_step"], rel=1e-12)
+        assert r["native_c_host_us_per_step"] > 0.0 and r["python_c_host_us_per_step"] > 0.0

@@ -24,7 +24,7 @@ import pytest
 
 from azimuthsim.cosim.scheduler import step_loop_config
 from azimuthsim.fmu import cgen
-from azimuthsim.fmu.native_build import CFLAGS
+from azimuthsim.fmu.native_build import CFLAGS, STRICT_CFLAGS
 from azimuthsim.params import load_params
 from azimuthsim.slewing.kernels import step_loop
 from azimuthsim.slewing.plant import plant_constants
@@ -48,8 +48,8 @@ def compile_library(source: str, tmp: Path, name: str = "kernel") -> ctypes.CDLL
     lib = tmp / f"lib{name}.so"
     cc = shutil.which("cc") or shutil.which("gcc")
     assert cc is not None
-    subprocess.run([cc, *CFLAGS, "-DAS_API=", "-fPIC", "-shared", "-I", str(tmp), str(unit),
-                    "-o", str(lib), "-lm"], check=True, capture_output=True)
+    subprocess.run([cc, *CFLAGS, *STRICT_CFLAGS, "-DAS_API=", "-fPIC", "-shared", "-I", str(tmp),
+                    str(unit), "-o", str(lib), "-lm"], check=True, capture_output=True)
     return ctypes.CDLL(str(lib))
 
 

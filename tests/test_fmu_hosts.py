@@ -56,8 +56,8 @@ DURATION_S = 40.0  # the 180 deg step has turned and settled to within 1 deg by 
 def build_pair(runtime: str, set_name: str, out: Path) -> Path:
     """Both FMUs of ``set_name`` in ``out``, native (linux64 only) or pythonfmu."""
     if runtime == "native":
-        build_native_fmu("thruster", set_name, out, win64=False)
-        build_native_fmu("controller", set_name, out, win64=False)
+        build_native_fmu("thruster", set_name, out, win64=False, strict=True)
+        build_native_fmu("controller", set_name, out, win64=False, strict=True)
     else:
         build_thruster_fmu(set_name, out)
         build_controller_fmu(set_name, out)

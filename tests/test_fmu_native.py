@@ -18,6 +18,7 @@ import shutil
 import struct
 import subprocess
 import sys
+import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -61,8 +62,8 @@ def built(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     win64 = _CI or _have("win64")
     for s in SETS:
         d = tmp_path_factory.mktemp(s)
-        out[s] = build_native_fmu("thruster", s, d, win64=win64)
-        out[s + "/controller"] = build_native_fmu("controller", s, d, win64=win64)
+        out[s] = build_native_fmu("thruster", s, d, win64=win64, strict=True)
+        out[s + "/controller"] = build_native_fmu("controller", s, d, win64=win64, strict=True)
     return out
 
 
@@ -151,8 +152,6 @@ def test_fmpy_validate_is_clean(built: dict[str, Path], kind: str) -> None:
 
 def test_the_model_description_says_no_execution_tool_and_lists_the_sources(
         built: dict[str, Path]) -> None:
-    import xml.etree.ElementTree as ET
-
     with zipfile.ZipFile(built["fs3510-realistic"]) as z:
         root = ET.fromstring(z.read("modelDescription.xml"))
         names = set(z.namelist())
@@ -174,14 +173,18 @@ def test_the_model_description_says_no_execution_tool_and_lists_the_sources(
 
 
 def test_the_build_is_reproducible(built: dict[str, Path], tmp_path: Path) -> None:
-    """The same set builds the same model description (GUID included) and binary."""
-    again = build_native_fmu("thruster", "fs3510-realistic", tmp_path, win64=False)
-    with zipfile.ZipFile(built["fs3510-realistic"]) as a, zipfile.ZipFile(again) as b:
-        assert a.read("modelDescription.xml") == b.read("modelDescription.xml")
-        so = "binaries/linux64/AzimuthThruster.so"
-        assert a.read(so) == b.read(so)
-    with zipfile.ZipFile(built["fs3510-paper"]) as c, zipfile.ZipFile(again) as b:
-        assert c.read("modelDescription.xml") != b.read("modelDescription.xml")
+    """The same set builds the same .fmu, byte for byte (model description and GUID, both
+    binaries, the sources: no path of the build machine, no time stamp); another set, another
+    GUID."""
+    win64 = _CI or _have("win64")
+    again = build_native_fmu("thruster", "fs3510-realistic", tmp_path, win64=win64, strict=True)
+    assert again.read_bytes() == built["fs3510-realistic"].read_bytes()
+    with zipfile.ZipFile(again) as z:
+        kernel = z.read("sources/azimuthsim_kernel.h").decode()
+        guid = ET.fromstring(z.read("modelDescription.xml")).get("guid")
+    assert str(Path(__file__).resolve().parents[1]) not in kernel
+    with zipfile.ZipFile(built["fs3510-paper"]) as c:
+        assert ET.fromstring(c.read("modelDescription.xml")).get("guid") != guid
 
 
 # ----------------------------------------------------------------------------- the physics

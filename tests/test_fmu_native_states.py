@@ -42,8 +42,8 @@ pytestmark = pytest.mark.skipif(not _have_cc() and os.environ.get("CI") != "true
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     out = tmp_path_factory.mktemp("native-states")
-    return {"thruster": build_native_fmu("thruster", "fs3510-paper", out, win64=False),
-            "controller": build_native_fmu("controller", "fs3510-paper", out, win64=False)}
+    return {k: build_native_fmu(k, "fs3510-paper", out, win64=False, strict=True)
+            for k in ("thruster", "controller")}
 
 
 # ----------------------------------------------------------------------------- libcosim
@@ -340,6 +340,8 @@ def test_a_diverged_run_is_an_error_with_its_diagnosis_and_reset_recovers(raw: o
 
 
 def test_debug_logging_switches_the_call_log_and_checks_its_categories(raw: object) -> None:
+    """logCalls only when switched on; an unknown category is ignored with fmi2Warning (a host
+    may pass generic names), the known ones are taken."""
     from ctypes import c_char_p
 
     r = raw("thruster", "logging")  # type: ignore[operator]
@@ -352,8 +354,10 @@ def test_debug_logging_switches_the_call_log_and_checks_its_categories(raw: obje
     assert r.call("fmi2SetDebugLogging", 0, 1, cats) == OK
     n = len(r.log())
     assert r.step(0.0, 0.01) == OK and len(r.log()) == n  # off: a good step logs nothing
-    bad = (c_char_p * 1)(b"logEverything")
-    assert r.call("fmi2SetDebugLogging", 1, 1, bad) == ERROR
+    bad = (c_char_p * 2)(b"logEverything", b"logCalls")  # the unknown one is ignored
+    assert r.call("fmi2SetDebugLogging", 1, 2, bad) == WARNING
+    assert "unknown log category \"logEverything\" ignored" in r.log()[-1][2]
+    assert r.step(0.01, 0.01) == OK and r.log()[-1][1] == "logCalls"  # logCalls taken
 
 
 def test_instances_are_independent(raw: object) -> None:
@@ -383,3 +387,36 @@ def test_the_controller_fmu_computes_the_outer_loop_and_refuses_bad_inputs(raw: 
     r.set_real("motor_angle_rad", math.inf)
     assert r.step(1.0, 1.0) == DISCARD
     assert r.get_real("motor_angle_target_rad") == want.motor_angle_target_rad  # kept
+
+
+def test_a_step_past_the_stop_time_is_an_error(raw: object) -> None:
+    """FMI 2.0, fmi2SetupExperiment: computing past a defined stopTime is fmi2Error; up to it
+    (the last step ending on it, within the 1 us of the communication points) is fine."""
+    r = raw("thruster", "stop")  # type: ignore[operator]
+    assert r.call("fmi2SetupExperiment", 0, 0.0, 0.0, 1, 0.05) == OK
+    assert r.call("fmi2EnterInitializationMode") == OK
+    assert r.call("fmi2ExitInitializationMode") == OK
+    for k in range(5):
+        assert r.step(k * 0.01, 0.01) == OK
+    assert r.step(0.05, 0.01) == ERROR
+    assert "past the stopTime 0.05 s" in next(m for st, _, m in r.log() if st == ERROR)
+    assert r.reset() == OK
+    assert r.call("fmi2SetupExperiment", 0, 0.0, 1.0, 1, 0.5) == ERROR  # stop before start
+
+
+def test_terminated_is_asked_after_a_discard_and_clears_with_the_next_good_step(
+        raw: object) -> None:
+    from ctypes import byref, c_int
+
+    fmi2_terminated = 3
+    r = raw("thruster", "terminated")  # type: ignore[operator]
+    assert r.setup_and_init() == (OK, OK, OK)
+    flag = c_int(-1)
+    assert r.call("fmi2GetBooleanStatus", fmi2_terminated, byref(flag)) == OK
+    assert flag.value == 0
+    assert r.step(0.0, 0.015) == DISCARD
+    assert r.call("fmi2GetBooleanStatus", fmi2_terminated, byref(flag)) == OK
+    assert flag.value == 1  # fmpy's simulate_fmu then ends the run instead of retrying
+    assert r.step(0.0, 0.01) == OK
+    assert r.call("fmi2GetBooleanStatus", fmi2_terminated, byref(flag)) == OK
+    assert flag.value == 0

@@ -63,8 +63,8 @@ def fmu_dir(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFac
     """Both FMUs of fs3510-paper, for each runtime (the same variables and groups)."""
     out = tmp_path_factory.mktemp(f"osp-groups-{request.param}")
     if request.param == "native":
-        build_native_fmu("thruster", "fs3510-paper", out, win64=False)
-        build_native_fmu("controller", "fs3510-paper", out, win64=False)
+        build_native_fmu("thruster", "fs3510-paper", out, win64=False, strict=True)
+        build_native_fmu("controller", "fs3510-paper", out, win64=False, strict=True)
     else:
         build_thruster_fmu("fs3510-paper", out)
         build_controller_fmu("fs3510-paper", out)

@@ -49,6 +49,7 @@ from azimuthsim.fmu.variables import (
     OspGroup,
     base_unit_exponents,
     check_osp_groups,
+    healthy_motors_max,
 )
 from azimuthsim.params import SlewingParams, load_params, params_to_toml
 
@@ -169,7 +170,7 @@ def complete_model_description(xml: bytes, variables: tuple[FmuVariable, ...],
             typ.set("start", repr(float(getattr(getattr(p, section), field))))
         if v.name == "healthy_motors":
             typ.set("min", "1")
-            typ.set("max", str(p.motor.motors_installed))
+            typ.set("max", str(healthy_motors_max()))
     units = unit_definitions(used_units)
     cosim = root.find("CoSimulation")
     assert cosim is not None

@@ -14,7 +14,7 @@ from typing import Annotated
 import typer
 
 from azimuthsim.cli_common import ParamsOpt, make_out_dir, user_errors
-from azimuthsim.errors import require_extra
+from azimuthsim.errors import InputError, require_extra
 
 fmu_app = typer.Typer(
     name="fmu",
@@ -36,8 +36,9 @@ class Runtime(StrEnum):
 
 RuntimeOpt = Annotated[Runtime, typer.Option(
     "--runtime", help="native: C binaries (linux64 with the system's cc, win64 with MinGW-w64), "
-    "no Python on the host; python: the pythonfmu build, which runs the package in the host's "
-    "Python (docs/fmu.md).")]
+    "no Python on the host; python: the pythonfmu build, which runs the package's Python in the "
+    "host's interpreter (azimuthsim installed there; for stepping through the model in a "
+    "debugger; docs/fmu.md).")]
 Win64Opt = Annotated[bool | None, typer.Option(
     "--win64/--no-win64", show_default=False,
     help="native: cross-build binaries/win64 with x86_64-w64-mingw32-gcc (--win64: required; "
@@ -55,6 +56,9 @@ def _build(kind: str, params: str, out: Path, runtime: Runtime, win64: bool | No
     p = load_params(params)
     fmu_kind: FmuKind = "thruster" if kind == "thruster" else "controller"
     if runtime is Runtime.python:
+        if win64 is not None:
+            raise InputError("--win64/--no-win64 apply to --runtime native only (the pythonfmu "
+                             "build ships pythonfmu's own linux64 and win64 binaries)")
         require_extra("fmu", f"{command} --runtime python", ("pythonfmu",))
         host = "the host needs a Python with azimuthsim installed"
     else:
@@ -68,9 +72,15 @@ def _build(kind: str, params: str, out: Path, runtime: Runtime, win64: bool | No
             find_compiler("win64")
         host = ("native binaries for linux64" + (" and win64" if win64 else "")
                 + ", no Python needed on the host")
+    created = not out.exists()
     make_out_dir(out)
-    path = build_fmu_with("python" if runtime is Runtime.python else "native", fmu_kind, p, out,
-                          win64=win64)
+    try:
+        path = build_fmu_with("python" if runtime is Runtime.python else "native", fmu_kind, p,
+                              out, win64=win64)
+    except BaseException:
+        if created and out.is_dir() and not any(out.iterdir()):
+            out.rmdir()  # a failed build leaves no folder it made
+        raise
     variables = THRUSTER_VARIABLES if kind == "thruster" else CONTROLLER_VARIABLES
     count = {c: sum(v.causality == c for v in variables) for c in ("parameter", "input", "output")}
     typer.echo(

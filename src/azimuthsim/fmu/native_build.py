@@ -30,9 +30,11 @@ install; ``cross=False`` (``azimuthsim fmu build --no-win64``) builds the Linux 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import io as _io
 import json
 import os
+import shlex
 import shutil
 import subprocess
 import tempfile
@@ -61,6 +63,7 @@ from azimuthsim.fmu.variables import (
     THRUSTER_VARIABLES,
     FmuVariable,
     base_unit_exponents,
+    healthy_motors_max,
     start_value,
 )
 from azimuthsim.params import SlewingParams, load_params, params_to_toml
@@ -71,10 +74,26 @@ Target = Literal["linux64", "win64"]
 Runtime = Literal["native", "python"]
 RUNTIMES: tuple[Runtime, ...] = ("native", "python")
 
-CFLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-fno-fast-math", "-Wall", "-Wextra",
-          "-Werror")
+CFLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-fno-fast-math", "-Wall", "-Wextra")
 """Compiler flags of both binaries. ``-ffp-contract=off``: a*b + c stays two roundings, as in
-CPython (GCC contracts by default outside ISO mode); no ``-ffast-math`` family flag."""
+CPython (GCC contracts by default outside ISO mode; the generated header also says so in a
+pragma); no ``-ffast-math`` family flag. Warnings are shown, not fatal, for a user's build (a
+newer compiler's new warning must not stop it); the tests build with ``strict=True``
+(:data:`STRICT_CFLAGS`), where any warning fails."""
+
+STRICT_CFLAGS = ("-Werror",)
+
+LDFLAGS: dict[str, tuple[str, ...]] = {
+    "linux64": ("-fPIC", "-shared"),
+    # no libgcc DLL to ship; no link time and no image base from the temporary path in the PE
+    # header (the same build, the same bytes)
+    "win64": ("-shared", "-static-libgcc", "-Wl,--no-insert-timestamp",
+              "-Wl,--disable-auto-image-base"),
+}
+
+ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+"""The date of every member of the .fmu (the earliest a zip can hold): the same build gives the
+same archive, byte for byte."""
 
 LOG_CATEGORIES = (
     ("logStatusWarning", "messages with status fmi2Warning"),
@@ -105,7 +124,7 @@ _DESCRIPTIONS = {
 }
 _KIND_CODE = {"real": "AS_REAL", "integer": "AS_INTEGER", "boolean": "AS_BOOLEAN"}
 _CAUSALITY_CODE = {"parameter": "AS_PARAMETER", "input": "AS_INPUT", "output": "AS_OUTPUT"}
-_GLUE_FILES = ("fmi2_common.h",)
+_GLUE_FILES = ("fmi2_common.h", "fmi2_functions.h")
 _FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 
 COMPILERS: dict[Target, tuple[str, ...]] = {
@@ -227,7 +246,7 @@ def model_description(kind: FmuKind, p: SlewingParams, guid: str,
         if v.kind == "real" and v.unit != DIMENSIONLESS:
             typ["unit"] = v.unit
         if v.name == "healthy_motors":
-            typ.update(min="1", max=str(p.motor.motors_installed))
+            typ.update(min="1", max=str(healthy_motors_max()))
         ET.SubElement(sv, v.kind.capitalize(), typ)
     structure = ET.SubElement(root, "ModelStructure")
     index = {v.name: i + 1 for i, v in enumerate(variables)}
@@ -245,10 +264,17 @@ def model_description(kind: FmuKind, p: SlewingParams, guid: str,
 
 
 def model_guid(kind: FmuKind, p: SlewingParams) -> str:
-    """A GUID fixed by what the FMU is (its variables, start values, version): the same
-    build gives the same GUID, a different one another."""
-    text = model_description(kind, p, "", ()) + model_header(kind, p, "").encode()
-    return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "azimuthsim:" + text.hex())) + "}"
+    """A GUID fixed by what the FMU is: its model description (variables, start values,
+    version), its variable table, the generated kernel and the glue's sources. The same build
+    gives the same GUID; a change of any of them, another."""
+    h = hashlib.sha256()
+    h.update(model_description(kind, p, "", ()))
+    h.update(model_header(kind, p, "").encode())
+    h.update(kernel_source().encode())
+    src = native_dir()
+    for f in (_NAMES[kind][1], *_GLUE_FILES):
+        h.update((src / f).read_bytes())
+    return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "azimuthsim:" + h.hexdigest())) + "}"
 
 
 def native_dir() -> Path:
@@ -273,26 +299,43 @@ def write_native_sources(kind: FmuKind, params: SlewingParams | str | Path,
     return (glue, *_GLUE_FILES, "azimuthsim_kernel.h", "azimuthsim_model.h", *_FMI_HEADERS)
 
 
-def find_compiler(target: Target) -> str:
-    """The compiler of ``target``: ``$CC`` for linux64 if set, else the first on PATH."""
-    if target == "linux64" and os.environ.get("CC"):
-        return os.environ["CC"]
+def _compiler_command(target: Target) -> list[str]:
+    """The compiler of ``target`` as a command: ``$CC`` for linux64 if set (split as a shell
+    would: ``ccache gcc`` works), else the first of :data:`COMPILERS` on PATH."""
+    if target == "linux64" and os.environ.get("CC", "").strip():
+        cmd = shlex.split(os.environ["CC"])
+        if shutil.which(cmd[0]) is None:
+            raise InputError(f"CC = {os.environ['CC']!r}: {cmd[0]} is not an executable "
+                             f"(install {_INSTALL_HINT[target]}, or unset CC)")
+        return cmd
     for c in COMPILERS[target]:
         found = shutil.which(c)
         if found:
-            return found
+            return [found]
     raise InputError(f"no {target} C compiler found ({', '.join(COMPILERS[target])}): "
                      f"install {_INSTALL_HINT[target]}")
 
 
-def compile_binary(target: Target, source: Path, out: Path) -> None:
-    """Compile one glue source (with its headers beside it) to a shared library."""
-    cc = find_compiler(target)
-    extra = ["-fPIC", "-shared"] if target == "linux64" else ["-shared", "-static-libgcc"]
-    cmd = [cc, *CFLAGS, *extra, "-I", str(source.parent), str(source), "-o", str(out), "-lm"]
-    done = subprocess.run(cmd, capture_output=True, text=True, check=False)
+def find_compiler(target: Target) -> str:
+    """The compiler of ``target`` (its command line as text); InputError when there is none."""
+    return " ".join(_compiler_command(target))
+
+
+def compile_binary(target: Target, source: Path, out: Path, *, strict: bool = False) -> None:
+    """Compile one glue source (with its headers beside it) to a shared library; a compiler
+    that fails is an InputError with its first error line (the whole output follows it)."""
+    cmd = [*_compiler_command(target), *CFLAGS, *(STRICT_CFLAGS if strict else ()),
+           *LDFLAGS[target], "-I", str(source.parent), str(source), "-o", str(out), "-lm"]
+    try:
+        done = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    except OSError as exc:
+        raise InputError(f"{target} compiler {cmd[0]} cannot run: {exc.strerror}") from None
     if done.returncode != 0:
-        raise RuntimeError(f"{' '.join(cmd)} failed:\n{done.stderr}")
+        lines = [ln for ln in (done.stderr or done.stdout).splitlines() if ln.strip()]
+        first = next((ln for ln in lines if "error" in ln.lower()),
+                     lines[0] if lines else "it printed nothing")
+        raise InputError(f"the {target} compiler failed ({' '.join(cmd[:1])}, exit "
+                         f"{done.returncode}): {first.strip()}")
 
 
 def win64_available() -> bool:
@@ -301,7 +344,7 @@ def win64_available() -> bool:
 
 
 def build_fmu_with(runtime: Runtime, kind: FmuKind, params: SlewingParams | str | Path,
-                   out_dir: Path, *, win64: bool | None = None) -> Path:
+                   out_dir: Path, *, win64: bool | None = None, strict: bool = False) -> Path:
     """Build the ``kind`` FMU with either runtime: ``native`` (:func:`build_native_fmu`; win64
     None: when MinGW-w64 is there) or ``python`` (pythonfmu, azimuthsim.fmu.build)."""
     if runtime == "python":
@@ -311,12 +354,13 @@ def build_fmu_with(runtime: Runtime, kind: FmuKind, params: SlewingParams | str 
     if runtime != "native":
         raise InputError(f"runtime {runtime!r}: allowed native, python")
     return build_native_fmu(kind, params, out_dir,
-                            win64=win64_available() if win64 is None else win64)
+                            win64=win64_available() if win64 is None else win64, strict=strict)
 
 
 def build_native_fmu(kind: FmuKind, params: SlewingParams | str | Path, out_dir: Path, *,
-                     win64: bool = True) -> Path:
-    """Build the native ``kind`` FMU and its OspModelDescription into ``out_dir``."""
+                     win64: bool = True, strict: bool = False) -> Path:
+    """Build the native ``kind`` FMU and its OspModelDescription into ``out_dir``
+    (``strict``: every compiler warning is an error, as in the tests)."""
     p = params if isinstance(params, SlewingParams) else load_params(params)
     out_dir = Path(out_dir)
     if not out_dir.is_dir():
@@ -334,19 +378,23 @@ def build_native_fmu(kind: FmuKind, params: SlewingParams | str | Path, out_dir:
         for t in targets:
             suffix = ".so" if t == "linux64" else ".dll"
             out = Path(tmp) / f"{name}{suffix}"
-            compile_binary(t, src / sources[0], out)
+            compile_binary(t, src / sources[0], out, strict=strict)
             binaries[f"binaries/{t}/{name}{suffix}"] = out.read_bytes()
+        members: dict[str, bytes] = {
+            "modelDescription.xml": model_description(kind, p, guid, sources), **binaries}
+        for s in sources:
+            members[f"sources/{s}"] = (src / s).read_bytes()
+        members["resources/azimuthsim_params.toml"] = params_to_toml(p).encode()
+        members["resources/azimuthsim_fmu.json"] = (json.dumps(
+            {"azimuthsim_version": azimuthsim.__version__, "fmu": kind, "params": p.name,
+             "runtime": "native", "platforms": list(targets)}, indent=2) + "\n").encode()
         buf = _io.BytesIO()
         with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
-            z.writestr("modelDescription.xml", model_description(kind, p, guid, sources))
-            for arc, data in binaries.items():
-                z.writestr(arc, data)
-            for s in sources:
-                z.writestr(f"sources/{s}", (src / s).read_bytes())
-            z.writestr("resources/azimuthsim_params.toml", params_to_toml(p))
-            z.writestr("resources/azimuthsim_fmu.json", json.dumps(
-                {"azimuthsim_version": azimuthsim.__version__, "fmu": kind, "params": p.name,
-                 "runtime": "native", "platforms": list(targets)}, indent=2) + "\n")
+            for arc, data in members.items():
+                info = zipfile.ZipInfo(arc, date_time=ZIP_DATE)
+                info.compress_type = zipfile.ZIP_DEFLATED
+                info.external_attr = 0o644 << 16
+                z.writestr(info, data)
     target = out_dir / fmu_file_name(kind)
     osp = osp_model_description(kind)
     with io.atomic_files(target, osp_model_description_path(target)) as (fmu_tmp, osp_tmp):

@@ -172,6 +172,16 @@ def fmu_start_values(kind: str, p: SlewingParams) -> dict[str, float | int | boo
             "motor_angle_rad": p.motor.gear_ratio * float(d["initial_azimuth_rad"])}
 
 
+def healthy_motors_max() -> int:
+    """The ``max`` of ``healthy_motors`` in modelDescription.xml: the largest
+    ``motor.motors_installed`` allowed (a parameter: the FMU refuses a count above the one set,
+    at the step; a declared max must be a constant)."""
+    from azimuthsim.params.schema import MotorParams
+
+    rng = next(f.metadata["range"] for f in fields(MotorParams) if f.name == "motors_installed")
+    return int(rng[1])
+
+
 def start_value(v: FmuVariable, p: SlewingParams, kind: str) -> float | int | bool | None:
     """The start value of one variable (None for an output: it is calculated)."""
     if v.causality == "output":

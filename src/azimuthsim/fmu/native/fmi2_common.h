@@ -92,6 +92,8 @@ typedef struct {
     as_phase phase;
     int log_calls;     /* the one category a host switches (the four statuses always log) */
     double start_time_s; /* of fmi2SetupExperiment (0 without it) */
+    int stop_defined;    /* fmi2SetupExperiment's stopTimeDefined */
+    double stop_time_s;  /* its stopTime: no step may end past it (FMI 2.0: fmi2Error) */
     int initialized;   /* fmi2ExitInitializationMode accepted the parameters */
     int64_t start_ns;  /* the clock, valid when initialized: t = start_ns + tick * period_ns */
     int64_t period_ns; /* the FMU's internal period: inner (thruster) or outer (controller) */
@@ -217,7 +219,8 @@ static fmi2Status as_fail(as_common *b, const char *fmt, ...) {
         strcpy(b->error, msg);
         b->phase = AS_ERROR;
         as_log(b, fmi2Error, AS_LOG_ERROR, "%s; the instance is now in the error state (only "
-               "gets, fmi2Reset, fmi2Terminate and fmi2FreeInstance are allowed)", msg);
+               "gets, status queries, fmi2SetDebugLogging, fmi2Reset, fmi2Terminate and "
+               "fmi2FreeInstance are allowed)", msg);
     } else {
         as_log(b, fmi2Error, AS_LOG_ERROR, "%s (the instance is in the error state already: %s)",
                msg, b->error);
@@ -254,6 +257,8 @@ static void as_reset_common(as_common *b) {
     int i;
     b->phase = AS_INSTANTIATED;
     b->start_time_s = 0.0;
+    b->stop_defined = 0;
+    b->stop_time_s = 0.0;
     b->initialized = 0;
     b->start_ns = 0;
     b->period_ns = 1;
@@ -318,39 +323,46 @@ static void as_free_common(as_common *b) {
 static fmi2Status as_set_debug_logging(as_common *b, fmi2Boolean loggingOn, size_t n,
                                        const fmi2String categories[]) {
     size_t i;
-    int j;
+    int j, unknown = 0;
     as_call(b, "fmi2SetDebugLogging(loggingOn = %d, nCategories = %u)", loggingOn ? 1 : 0,
             (unsigned)n);
     if (n > 0 && categories == NULL)
         return as_fail(b, "fmi2SetDebugLogging: nCategories = %u but no categories",
                        (unsigned)n);
-    for (i = 0; i < n; ++i) { /* check all before changing anything */
+    for (i = 0; i < n; ++i) { /* an unknown name is ignored (warning), the others taken */
         for (j = 0; j < AS_N_CATEGORIES; ++j)
             if (categories[i] != NULL && strcmp(categories[i], AS_CATEGORIES[j]) == 0) break;
-        if (j == AS_N_CATEGORIES)
-            return as_fail(b, "fmi2SetDebugLogging: unknown log category \"%s\" (allowed: "
-                           "logStatusWarning, logStatusDiscard, logStatusError, "
-                           "logStatusFatal, logCalls)", categories[i] ? categories[i] : "");
+        if (j == AS_N_CATEGORIES) {
+            unknown = 1;
+            as_log(b, fmi2Warning, AS_LOG_WARNING, "fmi2SetDebugLogging: unknown log category "
+                   "\"%s\" ignored (the categories: logStatusWarning, logStatusDiscard, "
+                   "logStatusError, logStatusFatal, logCalls)", categories[i] ? categories[i]
+                                                                              : "");
+        }
     }
     /* the four status categories are always logged; only logCalls follows the switch */
     if (n == 0) b->log_calls = loggingOn ? 1 : 0;
     for (i = 0; i < n; ++i)
-        if (strcmp(categories[i], "logCalls") == 0) b->log_calls = loggingOn ? 1 : 0;
-    return fmi2OK;
+        if (categories[i] != NULL && strcmp(categories[i], "logCalls") == 0)
+            b->log_calls = loggingOn ? 1 : 0;
+    return unknown ? fmi2Warning : fmi2OK;
 }
 
 static fmi2Status as_setup_experiment(as_common *b, fmi2Boolean toleranceDefined,
                                       fmi2Real tolerance, fmi2Real startTime,
                                       fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
-    char t[40];
+    char t[40], u[40];
     (void)toleranceDefined;
     (void)tolerance;
-    (void)stopTimeDefined;
-    (void)stopTime;
-    as_call(b, "fmi2SetupExperiment(startTime = %s)", as_repr(startTime, t));
+    if (b->log_calls) as_call(b, "fmi2SetupExperiment(startTime = %s)", as_repr(startTime, t));
     if (!as_expect(b, "fmi2SetupExperiment", AS_IN(AS_INSTANTIATED), "instantiated"))
         return fmi2Error;
+    if (stopTimeDefined && !(stopTime >= startTime)) /* NaN too */
+        return as_fail(b, "fmi2SetupExperiment: stopTime = %s s is before startTime = %s s",
+                       as_repr(stopTime, t), as_repr(startTime, u));
     b->start_time_s = startTime; /* checked at fmi2ExitInitializationMode (time_to_ns) */
+    b->stop_defined = stopTimeDefined ? 1 : 0;
+    b->stop_time_s = stopTime;
     return fmi2OK;
 }
 
@@ -711,6 +723,21 @@ static int as_end_time(int64_t time_ns, int64_t n_periods, int64_t period_ns, do
     }
     *end_ns = time_ns + n_periods * period_ns;
     return 1;
+}
+
+/* FMI 2.0, fmi2SetupExperiment: "if the environment tries to compute past stopTime the FMU
+   has to return fmi2Error". 1 if the step ending at end_ns stays within the stop time (with the
+   1 us of the communication points), else 0 with the message. */
+static int as_within_stop(const as_common *b, int64_t end_ns, double h, char *msg, size_t n) {
+    char t[40], u[40], w[40];
+    double end_s = (double)end_ns / AS_NS_PER_S;
+    if (!b->stop_defined ||
+        end_s <= b->stop_time_s + (double)AS_TIME_TOLERANCE_NS / AS_NS_PER_S)
+        return 1;
+    snprintf(msg, n, "communication step %s s would end at %s s, past the stopTime %s s of "
+             "fmi2SetupExperiment", as_repr(h, t), as_repr(end_s, u),
+             as_repr(b->stop_time_s, w));
+    return 0;
 }
 
 /* core.check_time: the communication point must be the FMU's time within 1 us. */
