@@ -69,7 +69,7 @@ def ctype(t: Any) -> Any:
         return ctypes.c_int64
     if t is bool:
         return ctypes.c_bool
-    if t is np.ndarray:
+    if t is np.ndarray or isinstance(t, cgen.ArrayType):
         return CArray
     if t not in _STRUCTS:
         fields = [(n, ctype(ft)) for n, ft in cgen._fields(t)]
@@ -235,10 +235,11 @@ def test_the_kernel_is_generated_from_the_source_as_it_is_now(tmp_path: Path) ->
     assert fn(2.0, 3.0, 5.0) == 5.0 and fn(2.0, 3.0, 0.0) == 6.0 and fn(-2.0, 3.0, 5.0) == -5.0
 
 
-def _while_loop(x: float) -> float:
-    while x > 1.0:
-        x = x / 2.0
-    return x
+def _try_block(x: float) -> float:
+    try:
+        return 1.0 / x
+    except ZeroDivisionError:
+        return 0.0
 
 
 def _a_list(x: float) -> float:
@@ -250,7 +251,7 @@ def _unknown_call(x: float) -> float:
     return float(np.sin(x))
 
 
-@pytest.mark.parametrize(("fn", "what"), [(_while_loop, "While"), (_a_list, "List"),
+@pytest.mark.parametrize(("fn", "what"), [(_try_block, "Try"), (_a_list, "List"),
                                           (_unknown_call, "the call of")])
 def test_a_construct_the_translator_does_not_know_fails_the_build(fn: Any, what: str) -> None:
     with pytest.raises(cgen.TranslationError, match=what) as err:
@@ -285,3 +286,24 @@ def test_python_semantics_kept_where_c_differs(tmp_path: Path) -> None:
     lib.as_nan_min.restype = ctypes.c_double
     for x, y in ((math.nan, 1.0), (1.0, math.nan), (-0.0, 0.0), (0.0, -0.0)):
         assert same(lib.as_nan_min(x, y), nan_min(x, y))
+
+
+def _hypot(x: float, y: float) -> float:
+    return math.hypot(x, y)
+
+
+def test_hypot_is_cpythons_not_cs(tmp_path: Path) -> None:
+    """CPython's math.hypot is its own algorithm (a scaled, error-compensated sum of squares),
+    not C's hypot, whose last bit differs now and then (it did in a DP run's bearing load); the
+    translation carries CPython's (cgen's as_hypot). Random pairs over 20 decades, zeros,
+    subnormals and infinities."""
+    lib = compile_library(cgen.kernel_source((_hypot,), {}), tmp_path)
+    fn = lib.as__hypot
+    fn.argtypes = [ctypes.c_double] * 2
+    fn.restype = ctypes.c_double
+    rng = np.random.default_rng(7)
+    pairs = rng.standard_normal((50_000, 2)) * 10.0 ** rng.uniform(-10, 10, (50_000, 1))
+    special = [(0.0, 0.0), (-0.0, 3.0), (5e-324, 1e-320), (math.inf, math.nan), (-3.0, 4.0),
+               (1e308, 1e308)]
+    for x, y in [*map(tuple, pairs), *special]:
+        assert same(fn(x, y), math.hypot(x, y)), (x, y)

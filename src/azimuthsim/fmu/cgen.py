@@ -15,20 +15,34 @@ never the FMU at run time):
 * scalar arithmetic on float, int and bool, with Python's semantics kept where C's differ:
   ``/`` of two ints is a double division, ``//`` and ``%`` of ints floor, ``%`` of floats takes
   the divisor's sign, ``min``/``max`` return the first argument unless another is strictly
-  smaller/larger (CPython's rule, NaN included), ``abs``; ``math.isnan``, ``math.isfinite``,
-  ``math.copysign``, ``math.sqrt``, ``math.tanh`` and ``mathfn.tanh`` (which *is*
-  ``math.tanh`` in Python) call libm;
+  smaller/larger (CPython's rule, NaN included), ``abs``, ``**`` of floats (``pow``), ``int()``
+  and ``float()``; ``math.isnan``, ``isfinite``, ``copysign``, ``sqrt``, ``tanh`` (and
+  ``mathfn.tanh``, which *is* ``math.tanh`` in Python), ``cos``, ``sin``, ``tan``, ``asin``,
+  ``acos``, ``atan``, ``atan2``, ``exp``, ``log`` call libm, as CPython does; ``math.hypot`` is
+  CPython's own algorithm (``as_hypot``: C's ``hypot`` differs in the last bit now and then);
 * ``NamedTuple`` records become C structs of the same fields (their annotations give the
   types), built with compound literals; a function that returns ``tuple[float, ...]`` returns
-  a struct ``as_tuple_N`` with fields ``f0 .. f{N-1}``; tuple unpacking and constant indices;
-* ``np.ndarray`` arguments become ``as_array`` (data, rows, cols; ``a[i]`` and ``a[i, j]``) and
-  ``np.empty((r, c))`` a ``malloc``'d array freed on every return;
-* ``if``/``elif``/``else``, ``for ... in range(...)``, ``break``, conditional expressions,
-  ``and``/``or``/``not``, comparisons (chains too); module-level float/int/bool constants are
-  written as exact (hexadecimal) literals;
+  a struct ``as_tuple_...`` with fields ``f0 ..``; tuple unpacking (into names or array
+  elements), constant indices, and variable indices of a tuple of one type (as numba);
+* ``np.ndarray`` arguments and record fields become ``as_array`` (data, rows, cols) of a number
+  of dimensions the translation is given (:data:`Dims`, from example arguments:
+  :func:`dims_of`; numba too specialises on them) or that a call site fixes: ``a[i]`` of a 2-D
+  array is a row (a view), ``a[i]``/``a[i, j]`` an element, ``a.shape[0]``; ``np.empty`` and
+  ``np.zeros`` of one or two dimensions live on the stack when small, else are ``malloc``'d,
+  and are freed on every return; an int64 array's elements are doubles in C (exact), and are
+  passed to an int parameter with a cast;
+* ``if``/``elif``/``else``, ``for ... in range(...)``, ``while``, ``break``, ``continue``,
+  conditional expressions, ``and``/``or``/``not``, comparisons (chains too), chained and
+  augmented assignments (to array elements too), calls of functions that return nothing;
+  module-level float/int/bool constants are written as exact (hexadecimal) literals;
 * a parameter whose default is ``None`` (``step_loop``'s ``advance``: the DOP853 reference's
   integrator, Python only) is left out of the C function and its ``is None`` tests are
   constant-folded, as numba prunes them.
+
+Beyond the FMUs' kernel the translator takes the DP plant's segment (``dp.kernels.dp_segment``:
+vessel, environment forces, steering loads, every thruster's propeller and slewing loop, the
+row record), bit for bit against its Python (tests/test_cgen_dp.py): the groundwork of a native
+plant FMU.
 
 Floating point: every operation is written in the Python expression's order, fully
 parenthesised, and the build compiles with ``-ffp-contract=off`` and without any fast-math
@@ -75,6 +89,12 @@ the divergence check. Everything they call is translated with them."""
 
 PREFIX = "as_"
 
+ROOT_DIMS: dict[tuple[Any, str], int] = {
+    (kernels.step_loop, "setpoint_rad"): 1, (kernels.step_loop, "x"): 1,
+    (kernels.step_loop, "command"): 1, (kernels.step_loop, "out"): 2,
+}
+"""The dimensions of the roots' arrays (the thruster FMU's step loop)."""
+
 STACK_DOUBLES = 64
 """An ``np.empty`` array of at most this many doubles lives on the C stack (no allocation)."""
 
@@ -85,7 +105,47 @@ class TranslationError(Exception):
 
 # ----------------------------------------------------------------------------- types
 
-CType = Any  # float | int | bool | a NamedTuple class | a tuple alias | np.ndarray
+CType = Any  # float | int | bool | a NamedTuple class | a tuple alias | ArrayType
+
+
+@dataclass(frozen=True)
+class ArrayType:
+    """A float64 array of ``ndim`` dimensions (1 or 2): ``as_array`` in C. numpy's type does
+    not say how many dimensions an array has; numba takes it from the arguments it compiles
+    for, and so does the translator (:data:`Dims`): ``a[i]`` of a 2-D array is a row (a view),
+    of a 1-D one a number."""
+
+    ndim: int
+
+
+Dims = dict[tuple[Any, str], int]
+"""The number of dimensions of each ``np.ndarray`` a translation meets that no call site fixes:
+keyed by (root function, parameter name) and (NamedTuple class, field name)."""
+
+_FIELD_DIMS: Dims = {}  # the dims of the translation under way (NamedTuple fields)
+
+
+def dims_of(record: Any) -> Dims:
+    """The :data:`Dims` of every array field of a NamedTuple instance (and of the records it
+    holds), for :func:`kernel_source`."""
+    out: Dims = {}
+    for name in record._fields:
+        value = getattr(record, name)
+        if isinstance(value, np.ndarray):
+            out[(type(record), name)] = value.ndim
+        elif _is_namedtuple(type(value)):
+            out.update(dims_of(value))
+    return out
+
+
+def _array_hint(t: Any, owner: Any, name: str, dims: Dims) -> Any:
+    if t is not np.ndarray:
+        return t
+    if (owner, name) not in dims:
+        label = getattr(owner, "__qualname__", owner)
+        raise TranslationError(f"{label}.{name} is an np.ndarray of unknown dimensions: give "
+                               "them in dims (cgen.dims_of of an example, or (owner, name): n)")
+    return ArrayType(dims[(owner, name)])
 
 
 def _is_namedtuple(t: Any) -> bool:
@@ -105,7 +165,7 @@ def _fields(t: Any) -> tuple[tuple[str, Any], ...]:
     """(name, type) of the fields of a NamedTuple class or a tuple type."""
     if _is_namedtuple(t):
         hints = typing.get_type_hints(t)
-        return tuple((n, hints[n]) for n in t._fields)
+        return tuple((n, _array_hint(hints[n], t, n, _FIELD_DIMS)) for n in t._fields)
     elems = _tuple_elems(t)
     if elems is not None:
         return tuple((f"f{i}", e) for i, e in enumerate(elems))
@@ -119,7 +179,7 @@ def _c_type(t: Any) -> str:
         return "bool"
     if t is int:
         return "int64_t"
-    if t is np.ndarray:
+    if isinstance(t, ArrayType):
         return "as_array"
     if _is_namedtuple(t):
         return PREFIX + str(t.__name__)
@@ -170,7 +230,10 @@ def literal(value: float | int | bool) -> str:
 
 _MATH_CALLS = {"isnan": ("isnan", bool), "isfinite": ("isfinite", bool),
                "copysign": ("copysign", float), "sqrt": ("sqrt", float),
-               "tanh": ("tanh", float), "fabs": ("fabs", float)}
+               "tanh": ("tanh", float), "fabs": ("fabs", float), "cos": ("cos", float),
+               "sin": ("sin", float), "tan": ("tan", float), "atan": ("atan", float),
+               "atan2": ("atan2", float), "hypot": ("as_hypot", float), "exp": ("exp", float),
+               "log": ("log", float), "asin": ("asin", float), "acos": ("acos", float)}
 
 _BINOPS: dict[type, str] = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*"}
 _CMPOPS: dict[type, str] = {ast.Lt: "<", ast.LtE: "<=", ast.Gt: ">", ast.GtE: ">=",
@@ -195,12 +258,17 @@ class _Function:
 class Translator:
     """Translates :data:`ROOTS` and what they call (module docstring)."""
 
-    def __init__(self, roots: tuple[Callable[..., Any], ...] = ROOTS) -> None:
+    def __init__(self, roots: tuple[Callable[..., Any], ...] = ROOTS,
+                 dims: Dims | None = None) -> None:
+        self.dims: Dims = dict(ROOT_DIMS if dims is None else dims)
+        _FIELD_DIMS.clear()
+        _FIELD_DIMS.update((k, v) for k, v in self.dims.items() if isinstance(k[0], type))
         self.functions: dict[Callable[..., Any], _Function] = {}
         self.order: list[_Function] = []  # callees before callers
         self.records: list[Any] = []  # struct types, dependencies first
         self.bodies: dict[Callable[..., Any], str] = {}
         self._names: dict[str, Callable[..., Any]] = {}
+        self.indexed: set[Any] = set()  # homogeneous tuples indexed with a variable
         for r in roots:
             self._function(r)
 
@@ -212,10 +280,20 @@ class Translator:
             self._record(ft)
         self.records.append(t)
 
-    def _function(self, fn: Callable[..., Any]) -> _Function:
+    def _function(self, fn: Callable[..., Any],
+                  arg_types: dict[str, Any] | None = None) -> _Function:
+        """The translation of ``fn``; its array parameters take their dimensions from
+        ``arg_types`` (a call site) or :attr:`dims` (a root). One translation per function:
+        a second call with arrays of other dimensions is refused."""
         fn = inspect.unwrap(fn)
         if fn in self.functions:
-            return self.functions[fn]
+            f = self.functions[fn]
+            for name, t in f.params:
+                given = (arg_types or {}).get(name)
+                if isinstance(t, ArrayType) and given is not None and given != t:
+                    raise TranslationError(f"{fn.__qualname__} called with {name} of "
+                                           f"{given.ndim} dimensions, translated for {t.ndim}")
+            return f
         cname = PREFIX + fn.__name__
         if cname in self._names and self._names[cname] is not fn:
             raise TranslationError(f"two functions translate to {cname}")
@@ -233,9 +311,15 @@ class Translator:
                 continue
             if name not in hints:
                 raise TranslationError(f"{fn.__qualname__}: parameter {name} has no annotation")
-            params.append((name, hints[name]))
-            self._record(hints[name])
+            t = hints[name]
+            if t is np.ndarray and arg_types and isinstance(arg_types.get(name), ArrayType):
+                t = arg_types[name]
+            t = _array_hint(t, fn, name, self.dims)
+            params.append((name, t))
+            self._record(t)
         ret = hints.get("return")
+        if ret is type(None):
+            ret = None
         self._record(ret)
         f = _Function(fn, cname, params, frozenset(pruned), ret, tree)
         self.functions[fn] = f
@@ -250,6 +334,13 @@ class Translator:
         for t in self.records:
             members = " ".join(f"{_c_type(ft)} {n};" for n, ft in _fields(t))
             out.append(f"typedef struct {{ {members} }} {_c_type(t)};")
+        for t in self.records:  # y[j] with a variable j: the field by its number
+            if t in self.indexed:
+                flds = _fields(t)
+                cases = " ".join(f"case {i}: return t.{n};" for i, (n, _) in enumerate(flds))
+                out.append(f"static inline {_c_type(flds[0][1])} {_c_type(t)}_at("
+                           f"{_c_type(t)} t, int64_t i) {{ switch (i) {{ {cases} default: "
+                           f"return t.{flds[-1][0]}; }} }}")
         return "\n".join(out)
 
     def signature(self, f: _Function) -> str:
@@ -301,6 +392,7 @@ _HEADER = """\
 #elif defined(__GNUC__)
 #pragma GCC optimize("fp-contract=off")
 #endif
+#include <float.h>
 #include <math.h>
 #include <stdbool.h>
 #include <stdint.h>
@@ -312,15 +404,25 @@ _HEADER = """\
 
 typedef struct { double *data; int64_t rows; int64_t cols; } as_array;
 
-/* np.empty((rows, cols)): the caller's stack buffer when it holds rows * cols, else malloc */
+/* np.empty / np.zeros: the caller's stack buffer when it holds rows * cols, else malloc */
 static inline as_array as_array_empty(int64_t rows, int64_t cols, double *stack,
-                                      int64_t stack_size) {
+                                      int64_t stack_size, int zero) {
     as_array a;
-    int64_t n = rows * cols > 0 ? rows * cols : 1;
+    int64_t i, n = rows * cols > 0 ? rows * cols : 1;
     a.data = n <= stack_size ? stack : (double *)malloc((size_t)n * sizeof(double));
     a.rows = rows;
     a.cols = cols;
+    if (zero && a.data != NULL)
+        for (i = 0; i < n; ++i) a.data[i] = 0.0;
     return a;
+}
+/* a[i] of a 2-D array: row i, a view of the same data */
+static inline as_array as_row(as_array a, int64_t i) {
+    as_array r;
+    r.data = a.data + i * a.cols;
+    r.rows = a.cols;
+    r.cols = 1;
+    return r;
 }
 static inline void as_array_free(as_array a, double *stack) {
     if (a.data != stack) free(a.data);
@@ -338,6 +440,66 @@ static inline double as_mod_d(double a, double b) {
     double r = fmod(a, b);
     if (r != 0.0) { if ((r < 0.0) != (b < 0.0)) r += b; } else r = copysign(0.0, b);
     return r;
+}
+/* math.hypot(x, y) as CPython 3.11 computes it (Modules/mathmodule.c, vector_norm): not C's
+   hypot, whose last bit can differ. The coordinates are scaled by a power of two so that the
+   largest lies in [0.5, 1), squared exactly (Dekker's split product), summed with the
+   rounding errors kept apart, and the square root gets one Newton correction. */
+typedef struct { double hi; double lo; } as_dl;
+static inline as_dl as_dl_split(double x) {
+    double t = x * 134217729.0; /* 2^27 + 1 */
+    as_dl r;
+    r.hi = t - (t - x);
+    r.lo = x - r.hi;
+    return r;
+}
+static inline as_dl as_dl_mul(double x, double y) {
+    as_dl xx = as_dl_split(x), yy = as_dl_split(y), r;
+    r.hi = x * y;
+    r.lo = (xx.hi * yy.hi - r.hi) + xx.hi * yy.lo + xx.lo * yy.hi + xx.lo * yy.lo;
+    return r;
+}
+static inline as_dl as_dl_fast_sum(double a, double b) {
+    as_dl r;
+    r.hi = a + b;
+    r.lo = (a - r.hi) + b;
+    return r;
+}
+static double as_vector_norm2(double x0, double x1, double max) {
+    double vec[2], x, h, scale, csum = 1.0, frac1 = 0.0, frac2 = 0.0;
+    as_dl pr, sm;
+    int max_e, i;
+    if (isinf(max)) return max;
+    if (max == 0.0) return max;
+    frexp(max, &max_e);
+    if (max_e < -1023) /* subnormal: to normals first */
+        return DBL_MIN * as_vector_norm2(x0 / DBL_MIN, x1 / DBL_MIN, max / DBL_MIN);
+    scale = ldexp(1.0, -max_e);
+    vec[0] = x0;
+    vec[1] = x1;
+    for (i = 0; i < 2; ++i) {
+        x = vec[i] * scale;
+        pr = as_dl_mul(x, x);
+        sm = as_dl_fast_sum(csum, pr.hi);
+        csum = sm.hi;
+        frac1 += pr.lo;
+        frac2 += sm.lo;
+    }
+    h = sqrt(csum - 1.0 + (frac1 + frac2));
+    pr = as_dl_mul(-h, h);
+    sm = as_dl_fast_sum(csum, pr.hi);
+    csum = sm.hi;
+    frac1 += pr.lo;
+    frac2 += sm.lo;
+    x = csum - 1.0 + (frac1 + frac2);
+    h += x / (2.0 * h);
+    return h / scale;
+}
+static inline double as_hypot(double x, double y) {
+    double ax = fabs(x), ay = fabs(y), max = ax > ay ? ax : ay;
+    if (isinf(ax) || isinf(ay)) return INFINITY;
+    if (isnan(ax) || isnan(ay)) return NAN;
+    return as_vector_norm2(ax, ay, max);
 }
 static inline double as_min_d(double a, double b) { return b < a ? b : a; }
 static inline double as_max_d(double a, double b) { return b > a ? b : a; }
@@ -371,6 +533,8 @@ class _Body:
         stmts = [s for s in self.f.tree.body
                  if not (isinstance(s, ast.Expr) and isinstance(s.value, ast.Constant))]
         body = list(self.block(stmts, 1))
+        if self.f.returns is None and self.arrays:  # the end of a function returning nothing
+            body += [f"    as_array_free({a}, {a}_stack);" for a in self.arrays]
         decls = [f"    {_c_type(t)} {_cname(n)} = {_zero(t)};" for n, t in self.declared.items()]
         decls += [f"    double {b}[{STACK_DOUBLES}];" for b in self.buffers]
         return "{\n" + "\n".join(decls + body) + "\n}"
@@ -398,10 +562,27 @@ class _Body:
             yield ind + simple[type(s)]
         elif isinstance(s, ast.Return):
             yield from self._return(s, ind)
-        elif isinstance(s, ast.Assign):
-            if len(s.targets) != 1:
-                raise self.fail(s, "chained assignment")
+        elif isinstance(s, ast.Assign) and len(s.targets) == 1:
             yield from self._assign(s.targets[0], s.value, ind)
+        elif isinstance(s, ast.Assign):  # a = b = value: the value once, then each name
+            if not all(isinstance(t, ast.Name) for t in s.targets):
+                raise self.fail(s, "a chained assignment to something other than names")
+            code, t = self.expr(s.value)
+            tmp = self.fresh("c")
+            yield f"{ind}{{ {_c_type(t)} {tmp} = {code};"
+            for target in s.targets:
+                yield self._store(target, tmp, t, ind + "  ")
+            yield f"{ind}}}"
+        elif isinstance(s, ast.While) and not s.orelse:
+            code, t = self.expr(s.test)
+            if t is not bool:
+                raise self.fail(s, f"a while on a {t}")
+            yield f"{ind}while ({code}) {{"
+            yield from self.block(s.body, d + 1)
+            yield f"{ind}}}"
+        elif isinstance(s, ast.Expr) and isinstance(s.value, ast.Call):
+            code, _ = self.expr(s.value)
+            yield f"{ind}{code};"
         elif isinstance(s, ast.AnnAssign) and s.value is not None:
             yield from self._assign(s.target, s.value, ind)
         elif isinstance(s, ast.AugAssign):
@@ -415,6 +596,12 @@ class _Body:
 
     def _augmented(self, s: ast.AugAssign, ind: str) -> str:
         op = _BINOPS.get(type(s.op))
+        if op is not None and isinstance(s.target, ast.Subscript):  # a[i] += x
+            lhs, lt = self.subscript(s.target)
+            code, t = self.expr(s.value)
+            if lt is not float or not _numeric(t):
+                raise self.fail(s, "an augmented store of a non-number into an array")
+            return f"{ind}{lhs} = {lhs} {op} {code if t is float else f'(double)({code})'};"
         if op is None or not isinstance(s.target, ast.Name):
             raise self.fail(s, "this augmented assignment")
         code, t = self.expr(s.value)
@@ -468,7 +655,8 @@ class _Body:
 
     def _assign(self, target: ast.expr, value: ast.expr, ind: str) -> Iterator[str]:
         if isinstance(target, ast.Name):
-            if isinstance(value, ast.Call) and self.dotted(value.func) == "np.empty":
+            if isinstance(value, ast.Call) and self.dotted(value.func) in ("np.empty",
+                                                                             "np.zeros"):
                 yield self._assign_empty(target, value, ind)
                 return
             code, t = self.expr(value)
@@ -481,7 +669,7 @@ class _Body:
             code, t = self.expr(value)
             if lt is not float or not _numeric(t):
                 raise self.fail(target, "storing a non-number into an array")
-            yield f"{ind}{lhs} = {code};"
+            yield f"{ind}{lhs} = {code if t is float else f'(double)({code})'};"
         elif isinstance(target, ast.Tuple) and isinstance(value, ast.Tuple):
             yield from self._assign_pairs(target, value, ind)
         elif isinstance(target, ast.Tuple):
@@ -490,22 +678,28 @@ class _Body:
             raise self.fail(target, f"assignment to a {type(target).__name__}")
 
     def _assign_empty(self, target: ast.Name, value: ast.Call, ind: str) -> str:
-        """``name = np.empty((rows, cols))``: a buffer of :data:`STACK_DOUBLES` on the stack
-        when it is that small (step_loop's command history without a delay: one row), else
-        malloc'd; freed on every return."""
+        """``name = np.empty(n)``, ``np.empty((rows, cols))`` or ``np.zeros(...)``: a buffer of
+        :data:`STACK_DOUBLES` on the stack when it is that small (step_loop's command history
+        without a delay: one row), else malloc'd; freed on every return."""
         shape = value.args[0] if len(value.args) == 1 and not value.keywords else None
-        if not isinstance(shape, ast.Tuple) or len(shape.elts) != 2:
-            raise self.fail(value, "np.empty of a shape that is not (rows, cols)")
-        (r, rt), (c, ct) = self.expr(shape.elts[0]), self.expr(shape.elts[1])
-        if rt is not int or ct is not int:
-            raise self.fail(value, "np.empty of a non-int shape")
+        if shape is None:
+            raise self.fail(value, "np.empty/np.zeros with more than a shape")
+        elts = shape.elts if isinstance(shape, ast.Tuple) else [shape]
+        if len(elts) not in (1, 2):
+            raise self.fail(value, "an array of more than two dimensions")
+        sizes = [self.expr(x) for x in elts]
+        if any(t is not int for _, t in sizes):
+            raise self.fail(value, "an array of a non-int shape")
         if target.id in self.locals:
             raise self.fail(value, f"{target.id} assigned a second array")
-        self.declare(target.id, np.ndarray, target)
+        self.declare(target.id, ArrayType(len(elts)), target)
         name = _cname(target.id)
         self.arrays.append(name)
         self.buffers.append(f"{name}_stack")
-        return (f"{ind}{name} = as_array_empty({r}, {c}, {name}_stack, {STACK_DOUBLES});")
+        r, c = (sizes[0][0], "INT64_C(1)") if len(elts) == 1 else (sizes[0][0], sizes[1][0])
+        zero = 1 if self.dotted(value.func) == "np.zeros" else 0
+        return (f"{ind}{name} = as_array_empty({r}, {c}, {name}_stack, {STACK_DOUBLES}, "
+                f"{zero});")
 
     def _assign_pairs(self, target: ast.Tuple, value: ast.Tuple, ind: str) -> Iterator[str]:
         """``a, b = x, y``: every value first (into temporaries), then the names."""
@@ -518,10 +712,7 @@ class _Body:
             temps.append((tmp, t))
             yield f"{ind}{_c_type(t)} {tmp} = {code};"
         for elt, (tmp, t) in zip(target.elts, temps, strict=True):
-            if not isinstance(elt, ast.Name):
-                raise self.fail(elt, "unpacking into something other than names")
-            self.declare(elt.id, t, elt)
-            yield f"{ind}{_cname(elt.id)} = {tmp};"
+            yield self._store(elt, tmp, t, ind)
 
     def _unpack(self, target: ast.Tuple, value: ast.expr, ind: str) -> Iterator[str]:
         """``a, b = record``: the record's fields in order."""
@@ -532,11 +723,22 @@ class _Body:
         tmp = self.fresh("tup")
         yield f"{ind}{{ {_c_type(t)} {tmp} = {code};"
         for elt, (fname, ft) in zip(target.elts, flds, strict=True):
-            if not isinstance(elt, ast.Name):
-                raise self.fail(elt, "unpacking into something other than names")
-            self.declare(elt.id, ft, elt)
-            yield f"{ind}  {_cname(elt.id)} = {tmp}.{fname};"
+            yield self._store(elt, f"{tmp}.{fname}", ft, ind + "  ")
         yield f"{ind}}}"
+
+    def _store(self, target: ast.expr, code: str, t: Any, ind: str) -> str:
+        """One element of an unpacking: into a name (declared) or an array element."""
+        if isinstance(target, ast.Name):
+            self.declare(target.id, t, target)
+            if self.locals[target.id] is float and t is int:
+                code = f"(double)({code})"
+            return f"{ind}{_cname(target.id)} = {code};"
+        if isinstance(target, ast.Subscript):
+            lhs, lt = self.subscript(target)
+            if lt is not float or not _numeric(t):
+                raise self.fail(target, "storing a non-number into an array")
+            return f"{ind}{lhs} = {code if t is float else f'(double)({code})'};"
+        raise self.fail(target, "unpacking into something other than names and elements")
 
     def _for(self, s: ast.For, d: int) -> Iterator[str]:
         ind = "    " * d
@@ -689,6 +891,10 @@ class _Body:
             return f"as_floordiv_i({a}, {b})", int
         if isinstance(e.op, ast.Mod):
             return (f"as_mod_i({a}, {b})", int) if t is int else (f"as_mod_d({a}, {b})", float)
+        if isinstance(e.op, ast.Pow):  # CPython's float ** float (an int exponent too) is pow()
+            if t is int:
+                raise self.fail(e, "** of two ints")
+            return f"pow((double)({a}), (double)({b}))", float
         op = _BINOPS.get(type(e.op))
         if op is None:
             raise self.fail(e, f"the operator {type(e.op).__name__}")
@@ -698,12 +904,18 @@ class _Body:
         return f"({a} {op} {b})", t
 
     def subscript(self, e: ast.Subscript) -> tuple[str, Any]:
-        code, t = self.expr(e.value)
         idx = e.slice
-        if t is np.ndarray:
+        if isinstance(e.value, ast.Attribute) and e.value.attr == "shape":
+            code, t = self.expr(e.value.value)  # a.shape[0] / a.shape[1]
+            axis = idx.value if isinstance(idx, ast.Constant) else None
+            if isinstance(t, ArrayType) and isinstance(axis, int) and 0 <= axis < t.ndim:
+                return f"{code}.{('rows', 'cols')[axis]}", int
+            raise self.fail(e, "this .shape index")
+        code, t = self.expr(e.value)
+        if isinstance(t, ArrayType):
             if isinstance(idx, ast.Tuple):
-                if len(idx.elts) != 2:
-                    raise self.fail(e, "an array index of more than two dimensions")
+                if len(idx.elts) != 2 or t.ndim != 2:
+                    raise self.fail(e, f"{len(idx.elts)} indices of a {t.ndim}-D array")
                 (i, it), (j, jt) = self.expr(idx.elts[0]), self.expr(idx.elts[1])
                 if it is not int or jt is not int:
                     raise self.fail(e, "a non-int array index")
@@ -711,6 +923,8 @@ class _Body:
             i, it = self.expr(idx)
             if it is not int:
                 raise self.fail(e, "a non-int array index")
+            if t.ndim == 2:  # a row: a view of the same data
+                return f"as_row({code}, {i})", ArrayType(1)
             return f"{code}.data[{i}]", float
         if _is_record(t) and isinstance(idx, ast.Constant) and isinstance(idx.value, int):
             flds = _fields(t)
@@ -718,20 +932,36 @@ class _Body:
                 raise self.fail(e, f"index {idx.value} of a {t}")
             name, ft = flds[idx.value]
             return f"{code}.{name}", ft
+        if _is_record(t) and len({ft for _, ft in _fields(t)}) == 1:
+            i, it = self.expr(idx)  # y[j] of a homogeneous tuple, as numba allows
+            if it is not int:
+                raise self.fail(e, "a non-int tuple index")
+            self.tr.indexed.add(t)
+            return f"{_c_type(t)}_at({code}, {i})", _fields(t)[0][1]
         raise self.fail(e, f"subscript of a {t}")
 
     def record_literal(self, t: Any, args: list[ast.expr], node: ast.AST) -> str:
         flds = _fields(t)
         if len(args) != len(flds):
             raise self.fail(node, f"{len(args)} values for {_c_type(t)}")
-        vals = []
-        for a, (_, ft) in zip(args, flds, strict=True):
-            code, at = self.expr(a)
-            if at is not ft and not (ft is float and at is int):
-                raise self.fail(a, f"a {at} where {_c_type(t)} holds a {ft}")
-            vals.append(f"(double)({code})" if ft is float and at is int else code)
+        vals = [self.coerce(a, ft, f"{_c_type(t)}'s {n}")
+                for a, (n, ft) in zip(args, flds, strict=True)]
         self._register(t)
         return f"(({_c_type(t)}){{{', '.join(vals)}}})"
+
+    def coerce(self, node: ast.expr, want: Any, what: str) -> str:
+        """``node`` as a value of type ``want`` (a parameter or a field): an int widened to a
+        double, a bool to a number, an int64 array's element (a double in C, exact) to an
+        int; anything else of another type refused."""
+        code, t = self.expr(node)
+        if t == want:
+            return code
+        if want is float and _numeric(t):
+            return f"(double)({code})"
+        if want is int and t is float and isinstance(node, ast.Subscript) and isinstance(
+                self.expr(node.value)[1], ArrayType):
+            return f"(int64_t)({code})"
+        raise self.fail(node, f"a {t} as {what} ({want})")
 
     def call(self, e: ast.Call) -> tuple[str, Any]:
         obj = self.resolve(e.func)
@@ -739,6 +969,13 @@ class _Body:
             return self._record_call(obj, e)
         if obj in (abs, min, max):
             return self._builtin_call(obj, e)
+        if obj in (int, float) and len(e.args) == 1 and not e.keywords:
+            c, t = self.expr(e.args[0])
+            if obj is float:
+                return (c if t is float else f"(double)({c})"), float
+            if t is float:  # int() of a float truncates towards zero, as a C cast
+                return f"(int64_t)({c})", int
+            return c, int
         if obj is mathfn.tanh or (isinstance(obj, types.BuiltinFunctionType)
                                   and getattr(obj, "__module__", None) == "math"):
             return self._math_call(obj, e)
@@ -783,9 +1020,11 @@ class _Body:
         return f"{cfn}({', '.join(args)})", rt
 
     def _function_call(self, fn: Callable[..., Any], e: ast.Call) -> tuple[str, Any]:
-        g = self.tr._function(fn)
-        sig = inspect.signature(g.py)
+        sig = inspect.signature(inspect.unwrap(fn))
         bound = sig.bind(*e.args, **{k.arg: k.value for k in e.keywords if k.arg})
+        arg_types = {name: self.expr(node)[1] for name, node in bound.arguments.items()
+                     if not (isinstance(node, ast.Constant) and node.value is None)}
+        g = self.tr._function(fn, arg_types)
         args = []
         for pname, ptype in g.params:
             node = bound.arguments.get(pname)
@@ -795,10 +1034,7 @@ class _Body:
                     raise self.fail(e, f"{pname} missing")
                 args.append(literal(default))
                 continue
-            c, t = self.expr(node)
-            if t is not ptype and not (ptype is float and _numeric(t)):
-                raise self.fail(node, f"a {t} passed as {pname}: {ptype}")
-            args.append(f"(double)({c})" if ptype is float and t is not float else c)
+            args.append(self.coerce(node, ptype, f"{g.py.__qualname__}'s {pname}"))
         for pname in g.pruned:
             node = bound.arguments.get(pname)
             if node is not None and not (isinstance(node, ast.Constant) and node.value is None):
@@ -806,12 +1042,20 @@ class _Body:
         return f"{g.cname}({', '.join(args)})", g.returns
 
 
-def kernel_source(roots: tuple[Callable[..., Any], ...] = ROOTS) -> str:
-    """``azimuthsim_kernel.h``: the structs and functions of ``roots`` and all they call."""
-    return Translator(roots).source()
+def kernel_source(roots: tuple[Callable[..., Any], ...] = ROOTS,
+                  dims: Dims | None = None) -> str:
+    """``azimuthsim_kernel.h``: the structs and functions of ``roots`` and all they call
+    (``dims``: the dimensions of their arrays, :data:`ROOT_DIMS` by default)."""
+    return Translator(roots, dims).source()
 
 
-def translated_functions(roots: tuple[Callable[..., Any], ...] = ROOTS
-                         ) -> dict[str, Callable[..., Any]]:
+def translated_functions(roots: tuple[Callable[..., Any], ...] = ROOTS,
+                         dims: Dims | None = None) -> dict[str, Callable[..., Any]]:
     """C name -> the Python function it is translated from (for the equivalence tests)."""
-    return {f.cname: f.py for f in Translator(roots).order}
+    return {f.cname: f.py for f in Translator(roots, dims).order}
+
+
+def translated_parameters(roots: tuple[Callable[..., Any], ...] = ROOTS,
+                          dims: Dims | None = None) -> dict[str, list[tuple[str, Any]]]:
+    """C name -> its translated (parameter, type) list (ArrayType for arrays)."""
+    return {f.cname: f.params for f in Translator(roots, dims).order}
