@@ -152,6 +152,36 @@ def test_the_dp_segment_in_c_is_the_python_segment(calls: dict[str, list[dict[st
     assert not np.array_equal(after["fleet"].slewing, first["fleet"].slewing)
 
 
+@pytest.mark.parametrize("scenario", ["weather-reversal", "motors-lost"])
+def test_the_slew_windows_in_c_are_the_python_windows(calls: dict[str, list[dict[str, Any]]],
+                                                     scenario: str, tmp_path: Path) -> None:
+    """dp.kernels.fleet_slew_windows (slewing.reach run forward under the load envelope: the
+    allocation's window, what a plant FMU would hand a qp-slew allocation), C against Python,
+    on the fleet of each captured segment."""
+    d = dims(calls[scenario][0])
+    d[(kernels.fleet_slew_windows, "out")] = 2
+    tr = cgen.Translator((kernels.fleet_slew_windows,), d)
+    lib = compile_library(tr.source(), tmp_path)
+    params = tr.functions[kernels.fleet_slew_windows].params
+    widths = []
+    for call in calls[scenario]:
+        f = call["fleet"]
+        n = f.kind.shape[0]
+        want = np.zeros((n, 2))
+        kernels.fleet_slew_windows(copy.deepcopy(f), 100, 0.01, want)
+        m = Marshal(tr)
+        written: dict[str, np.ndarray] = {}
+        args = [m.value(f, params[0][1], written, "fleet"), ctypes.c_int64(100),
+                ctypes.c_double(0.01), m.value(np.zeros((n, 2)), params[3][1], written, "out")]
+        fn = lib.as_fleet_slew_windows
+        fn.argtypes = [m.ctype(t) for _, t in params]
+        fn.restype = None
+        fn(*args)
+        assert np.array_equal(written["out"], want)
+        widths.append(float(np.max(want[:, 1] - want[:, 0])))
+    assert max(widths) > 0.01  # windows of a turning fleet, not zeros
+
+
 def test_an_array_of_unknown_dimensions_is_refused() -> None:
     with pytest.raises(cgen.TranslationError, match="unknown dimensions"):
         cgen.kernel_source((kernels.dp_segment,), {})

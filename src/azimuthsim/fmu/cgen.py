@@ -727,7 +727,10 @@ class _Body:
         yield f"{ind}}}"
 
     def _store(self, target: ast.expr, code: str, t: Any, ind: str) -> str:
-        """One element of an unpacking: into a name (declared) or an array element."""
+        """One element of an unpacking: into a name (declared) or an array element; into
+        ``_``, nowhere (a value left unused, as in ``lo, hi, _, _ = window``)."""
+        if isinstance(target, ast.Name) and target.id == "_":
+            return f"{ind}/* _: unused */"
         if isinstance(target, ast.Name):
             self.declare(target.id, t, target)
             if self.locals[target.id] is float and t is int:
