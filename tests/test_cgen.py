@@ -307,3 +307,49 @@ def test_hypot_is_cpythons_not_cs(tmp_path: Path) -> None:
                (1e308, 1e308)]
     for x, y in [*map(tuple, pairs), *special]:
         assert same(fn(x, y), math.hypot(x, y)), (x, y)
+
+
+def _loop_variable_after(n: int) -> int:
+    i = -1
+    s = 0
+    for i in range(n):
+        s += i
+    return i + 1000 * s
+
+
+def _loop_variable_reassigned(n: int) -> int:
+    s = 0
+    for i in range(n):
+        s += i
+        i = i + 2  # Python ignores this for the next pass; so must the C
+    return s
+
+
+def _bump(a: np.ndarray) -> float:
+    a[0] = a[0] + 1.0
+    return float(a[0])
+
+
+def _chained_with_a_call(a: np.ndarray) -> float:
+    return 1.0 if 0.0 < _bump(a) < 100.0 else 0.0
+
+
+def test_a_for_loop_keeps_pythons_loop_variable(tmp_path: Path) -> None:
+    """After the loop the name holds the last value (its old one for an empty range), and an
+    assignment to it in the body does not change the iteration (found by review: a plain C for
+    over the name got both wrong)."""
+    lib = compile_library(cgen.kernel_source((_loop_variable_after, _loop_variable_reassigned),
+                                             {}), tmp_path)
+    for name, py in (("as__loop_variable_after", _loop_variable_after),
+                     ("as__loop_variable_reassigned", _loop_variable_reassigned)):
+        fn = getattr(lib, name)
+        fn.argtypes = [ctypes.c_int64]
+        fn.restype = ctypes.c_int64
+        for n in (0, 1, 3, 15):
+            assert fn(n) == py(n), (name, n)
+
+
+def test_a_call_evaluated_twice_by_c_is_refused() -> None:
+    with pytest.raises(cgen.TranslationError, match="middle of a chained comparison"):
+        cgen.kernel_source((_chained_with_a_call,),
+                           {(_chained_with_a_call, "a"): 1})

@@ -342,3 +342,22 @@ def test_the_native_thruster_matches_in_fmpy_and_libcosim_hosts(built: dict[str,
                                             start_values={"azimuth_setpoint_rad": math.pi})):
         assert hosts.max_azimuth_difference_deg(run, native) <= 1e-9
     assert shutil.which("ldd") is not None
+
+
+@pytest.mark.parametrize(("cc", "says"), [
+    ("false", "the linux64 compiler failed (false, exit 1)"),
+    ("gcc -fsyntax-only", "exited 0 but wrote no library"),
+    ("'unterminated", "cannot be read as a command"),
+    ("/nonexistent/cc", "is not an executable"),
+])
+def test_a_compiler_that_fails_is_one_line_exit_2_and_leaves_no_folder(
+        tmp_path: Path, cc: str, says: str) -> None:
+    out = tmp_path / "new" / "deep"
+    env = {**os.environ, "CC": cc}
+    cli = Path(sys.executable).with_name("azimuthsim")  # the venv's console script
+    done = subprocess.run([str(cli), "fmu", "build", "--no-win64", "--out", str(out)],
+                          capture_output=True, text=True, env=env, timeout=120, check=False)
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and says in lines[0], done.stderr
+    assert not (tmp_path / "new").exists()

@@ -44,6 +44,13 @@ vessel, environment forces, steering loads, every thruster's propeller and slewi
 row record), bit for bit against its Python (tests/test_cgen_dp.py): the groundwork of a native
 plant FMU.
 
+Where C and Python cannot agree the translation says so in the docs rather than in code: where
+Python raises (a float division or ``%`` by zero, ``**`` overflowing or of a negative base to a
+fractional power, ``int()`` of NaN) the C gives inf or NaN, as numba's ``error_model="numpy"``
+does (the step loops' divergence checks stop a run on them); an int ``//`` or ``%`` by zero gives
+0; ints are int64 and are compared with and divided into doubles after conversion, exact up to
+2^53 (the kernels' ints are tick counts and sizes, far below).
+
 Floating point: every operation is written in the Python expression's order, fully
 parenthesised, and the build compiles with ``-ffp-contract=off`` and without any fast-math
 flag, so each operation is the one IEEE-754 double operation CPython performs: the native
@@ -429,11 +436,15 @@ static inline void as_array_free(as_array a, double *stack) {
 }
 /* Python's // and % on ints (floor), % on floats (the divisor's sign), min/max of two */
 static inline int64_t as_floordiv_i(int64_t a, int64_t b) {
-    int64_t q = a / b;
+    int64_t q;
+    if (b == 0) return 0; /* Python raises ZeroDivisionError; no translated code divides by 0 */
+    q = a / b;
     return (a % b != 0 && ((a < 0) != (b < 0))) ? q - 1 : q;
 }
 static inline int64_t as_mod_i(int64_t a, int64_t b) {
-    int64_t r = a % b;
+    int64_t r;
+    if (b == 0) return 0; /* as as_floordiv_i */
+    r = a % b;
     return (r != 0 && ((r < 0) != (b < 0))) ? r + b : r;
 }
 static inline double as_mod_d(double a, double b) {
@@ -597,6 +608,9 @@ class _Body:
     def _augmented(self, s: ast.AugAssign, ind: str) -> str:
         op = _BINOPS.get(type(s.op))
         if op is not None and isinstance(s.target, ast.Subscript):  # a[i] += x
+            if any(isinstance(n, ast.Call) for n in ast.walk(s.target)):
+                raise self.fail(s, "a call in the target of an augmented assignment (C would "
+                                "evaluate it twice)")
             lhs, lt = self.subscript(s.target)
             code, t = self.expr(s.value)
             if lt is not float or not _numeric(t):
@@ -756,11 +770,18 @@ class _Body:
             raise self.fail(s, "range() of a non-int")
         lo, hi = ("INT64_C(0)", bounds[0][0]) if len(bounds) == 1 else (bounds[0][0],
                                                                         bounds[1][0])
-        self.declare(s.target.id, int, s.target)
-        end = self.fresh("end")
+        unused = s.target.id == "_"
+        if not unused:
+            self.declare(s.target.id, int, s.target)
+        end, counter = self.fresh("end"), self.fresh("i")
         v = _cname(s.target.id)
-        yield f"{ind}{{ int64_t {end} = {hi};"
-        yield f"{ind}for ({v} = {lo}; {v} < {end}; {v}++) {{"
+        # a hidden counter, the name set from it each pass: as in Python, an assignment to the
+        # name in the body does not change the iteration, and after the loop the name holds the
+        # last value (its old one when the range is empty)
+        yield f"{ind}{{ int64_t {end} = {hi}, {counter};"
+        yield f"{ind}for ({counter} = {lo}; {counter} < {end}; {counter}++) {{"
+        if not unused:
+            yield f"{ind}    {v} = {counter};"
         yield from self.block(s.body, d + 1)
         yield f"{ind}}} }}"
 
@@ -861,6 +882,9 @@ class _Body:
             return literal(const), bool
         left, lt = self.expr(e.left)
         terms = []
+        if any(isinstance(n, ast.Call) for m in e.comparators[:-1] for n in ast.walk(m)):
+            # C would evaluate a middle operand twice (a < f(x) < b), Python once
+            raise self.fail(e, "a call in the middle of a chained comparison")
         for op, right in zip(e.ops, e.comparators, strict=True):
             cop = _CMPOPS.get(type(op))
             rc, rt = self.expr(right)

@@ -72,14 +72,15 @@ def _build(kind: str, params: str, out: Path, runtime: Runtime, win64: bool | No
             find_compiler("win64")
         host = ("native binaries for linux64" + (" and win64" if win64 else "")
                 + ", no Python needed on the host")
-    created = not out.exists()
+    made = [d for d in (out, *out.parents) if not d.exists()]  # what make_out_dir creates
     make_out_dir(out)
     try:
         path = build_fmu_with("python" if runtime is Runtime.python else "native", fmu_kind, p,
                               out, win64=win64)
     except BaseException:
-        if created and out.is_dir() and not any(out.iterdir()):
-            out.rmdir()  # a failed build leaves no folder it made
+        for d in made:  # a failed build leaves no folder it made (the deepest first)
+            if d.is_dir() and not any(d.iterdir()):
+                d.rmdir()
         raise
     variables = THRUSTER_VARIABLES if kind == "thruster" else CONTROLLER_VARIABLES
     count = {c: sum(v.causality == c for v in variables) for c in ("parameter", "input", "output")}

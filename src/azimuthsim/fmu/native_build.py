@@ -99,8 +99,8 @@ LOG_CATEGORIES = (
     ("logStatusWarning", "messages with status fmi2Warning"),
     ("logStatusDiscard", "a step refused with fmi2Discard, and why"),
     ("logStatusError", "a call answered fmi2Error, and why (the instance is then in the "
-                       "error state: only getters, fmi2Reset, fmi2Terminate and "
-                       "fmi2FreeInstance are allowed)"),
+                       "error state: only getters, status queries, fmi2SetDebugLogging, "
+                       "fmi2Reset, fmi2Terminate and fmi2FreeInstance are allowed)"),
     ("logStatusFatal", "messages with status fmi2Fatal"),
     ("logCalls", "every FMI call (debug logging)"),
 )
@@ -303,7 +303,11 @@ def _compiler_command(target: Target) -> list[str]:
     """The compiler of ``target`` as a command: ``$CC`` for linux64 if set (split as a shell
     would: ``ccache gcc`` works), else the first of :data:`COMPILERS` on PATH."""
     if target == "linux64" and os.environ.get("CC", "").strip():
-        cmd = shlex.split(os.environ["CC"])
+        try:
+            cmd = shlex.split(os.environ["CC"])
+        except ValueError as exc:
+            raise InputError(f"CC = {os.environ['CC']!r} cannot be read as a command: "
+                             f"{exc}") from None
         if shutil.which(cmd[0]) is None:
             raise InputError(f"CC = {os.environ['CC']!r}: {cmd[0]} is not an executable "
                              f"(install {_INSTALL_HINT[target]}, or unset CC)")
@@ -324,12 +328,16 @@ def find_compiler(target: Target) -> str:
 def compile_binary(target: Target, source: Path, out: Path, *, strict: bool = False) -> None:
     """Compile one glue source (with its headers beside it) to a shared library; a compiler
     that fails is an InputError with its first error line (the whole output follows it)."""
-    cmd = [*_compiler_command(target), *CFLAGS, *(STRICT_CFLAGS if strict else ()),
+    compiler = _compiler_command(target)
+    cmd = [*compiler, *CFLAGS, *(STRICT_CFLAGS if strict else ()),
            *LDFLAGS[target], "-I", str(source.parent), str(source), "-o", str(out), "-lm"]
     try:
         done = subprocess.run(cmd, capture_output=True, text=True, check=False)
     except OSError as exc:
         raise InputError(f"{target} compiler {cmd[0]} cannot run: {exc.strerror}") from None
+    if done.returncode == 0 and not out.is_file():
+        raise InputError(f"the {target} compiler ({' '.join(compiler)}) exited 0 but wrote "
+                         "no library (does it link?)")
     if done.returncode != 0:
         lines = [ln for ln in (done.stderr or done.stdout).splitlines() if ln.strip()]
         first = next((ln for ln in lines if "error" in ln.lower()),

@@ -354,7 +354,9 @@ static fmi2Status as_setup_experiment(as_common *b, fmi2Boolean toleranceDefined
     char t[40], u[40];
     (void)toleranceDefined;
     (void)tolerance;
-    if (b->log_calls) as_call(b, "fmi2SetupExperiment(startTime = %s)", as_repr(startTime, t));
+    if (b->log_calls)
+        as_call(b, "fmi2SetupExperiment(startTime = %s, stopTimeDefined = %d, stopTime = %s)",
+                as_repr(startTime, t), stopTimeDefined ? 1 : 0, as_repr(stopTime, u));
     if (!as_expect(b, "fmi2SetupExperiment", AS_IN(AS_INSTANTIATED), "instantiated"))
         return fmi2Error;
     if (stopTimeDefined && !(stopTime >= startTime)) /* NaN too */
