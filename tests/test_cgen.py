@@ -39,8 +39,10 @@ pytestmark = pytest.mark.skipif(
 SETS = ("fs3510-paper", "fs3510-physical", "fs3510-realistic")
 
 
-def compile_library(source: str, tmp: Path, name: str = "kernel") -> ctypes.CDLL:
-    """The kernel's functions as exported symbols (AS_API empty) in a shared library."""
+def compile_library(source: str, tmp: Path, name: str = "kernel",
+                    extra: tuple[str, ...] = ()) -> ctypes.CDLL:
+    """The kernel's functions as exported symbols (AS_API empty) in a shared library
+    (``extra``: flags after the build's own, as a user's would come)."""
     header = tmp / "azimuthsim_kernel.h"
     header.write_text(source, "utf-8")
     unit = tmp / f"{name}.c"
@@ -48,8 +50,8 @@ def compile_library(source: str, tmp: Path, name: str = "kernel") -> ctypes.CDLL
     lib = tmp / f"lib{name}.so"
     cc = shutil.which("cc") or shutil.which("gcc")
     assert cc is not None
-    subprocess.run([cc, *CFLAGS, *STRICT_CFLAGS, "-DAS_API=", "-fPIC", "-shared", "-I", str(tmp),
-                    str(unit), "-o", str(lib), "-lm"], check=True, capture_output=True)
+    subprocess.run([cc, *CFLAGS, *STRICT_CFLAGS, *extra, "-DAS_API=", "-fPIC", "-shared", "-I",
+                    str(tmp), str(unit), "-o", str(lib), "-lm"], check=True, capture_output=True)
     return ctypes.CDLL(str(lib))
 
 
@@ -353,3 +355,17 @@ def test_a_call_evaluated_twice_by_c_is_refused() -> None:
     with pytest.raises(cgen.TranslationError, match="middle of a chained comparison"):
         cgen.kernel_source((_chained_with_a_call,),
                            {(_chained_with_a_call, "a"): 1})
+
+
+def test_the_kernel_stays_exact_when_built_with_contraction_on(tmp_path: Path) -> None:
+    """A tool that compiles the FMU's sources with its own flags: ``-ffp-contract=fast
+    -march=native`` (GCC would fuse a*b + c on an FMA machine) changes nothing, because the
+    generated header turns contraction off itself (its pragma); and ``-ffast-math`` is refused
+    outright (its #error)."""
+    lib = compile_library(cgen.kernel_source(), tmp_path, "contracted",
+                          ("-ffp-contract=fast", "-march=native"))
+    _run_both(lib, "fs3510-realistic", 6, 60.0, outer=True, delay=0)
+    _run_both(lib, "fs3510-paper", 3, -40.0, outer=True, delay=0)
+    with pytest.raises(subprocess.CalledProcessError) as err:
+        compile_library(cgen.kernel_source(), tmp_path, "fast", ("-ffast-math",))
+    assert b"without -ffast-math" in err.value.stderr
