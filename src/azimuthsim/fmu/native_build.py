@@ -263,14 +263,14 @@ def model_description(kind: FmuKind, p: SlewingParams, guid: str,
     return bytes(ET.tostring(root, encoding="UTF-8", xml_declaration=True))
 
 
-def model_guid(kind: FmuKind, p: SlewingParams) -> str:
+def model_guid(kind: FmuKind, p: SlewingParams, kernel: str) -> str:
     """A GUID fixed by what the FMU is: its model description (variables, start values,
-    version), its variable table, the generated kernel and the glue's sources. The same build
-    gives the same GUID; a change of any of them, another."""
+    version), its variable table, the generated ``kernel`` and the glue's sources. The same
+    build gives the same GUID; a change of any of them, another."""
     h = hashlib.sha256()
     h.update(model_description(kind, p, "", ()))
     h.update(model_header(kind, p, "").encode())
-    h.update(kernel_source().encode())
+    h.update(kernel.encode())
     src = native_dir()
     for f in (_NAMES[kind][1], *_GLUE_FILES):
         h.update((src / f).read_bytes())
@@ -283,20 +283,22 @@ def native_dir() -> Path:
 
 
 def write_native_sources(kind: FmuKind, params: SlewingParams | str | Path,
-                         out_dir: Path) -> tuple[str, ...]:
-    """Write every source of the ``kind`` FMU into ``out_dir``; returns their names."""
+                         out_dir: Path) -> tuple[tuple[str, ...], str]:
+    """Write every source of the ``kind`` FMU into ``out_dir``; returns their names and the
+    model's GUID (the kernel is translated once, for both)."""
     p = params if isinstance(params, SlewingParams) else load_params(params)
     out_dir = Path(out_dir)
     glue = _NAMES[kind][1]
-    (out_dir / "azimuthsim_kernel.h").write_text(kernel_source(), "utf-8")
-    (out_dir / "azimuthsim_model.h").write_text(model_header(kind, p, model_guid(kind, p)),
-                                                "utf-8")
+    kernel = kernel_source()
+    guid = model_guid(kind, p, kernel)
+    (out_dir / "azimuthsim_kernel.h").write_text(kernel, "utf-8")
+    (out_dir / "azimuthsim_model.h").write_text(model_header(kind, p, guid), "utf-8")
     src = native_dir()
     for f in (glue, *_GLUE_FILES):
         shutil.copyfile(src / f, out_dir / f)
     for f in _FMI_HEADERS:
         shutil.copyfile(src / "include" / f, out_dir / f)
-    return (glue, *_GLUE_FILES, "azimuthsim_kernel.h", "azimuthsim_model.h", *_FMI_HEADERS)
+    return (glue, *_GLUE_FILES, "azimuthsim_kernel.h", "azimuthsim_model.h", *_FMI_HEADERS), guid
 
 
 def _compiler_command(target: Target) -> list[str]:
@@ -377,11 +379,10 @@ def build_native_fmu(kind: FmuKind, params: SlewingParams | str | Path, out_dir:
     for t in targets:
         find_compiler(t)  # every compiler before any work
     name = model_identifier(kind)
-    guid = model_guid(kind, p)
     with tempfile.TemporaryDirectory(prefix="azimuthsim-native-") as tmp:
         src = Path(tmp) / "sources"
         src.mkdir()
-        sources = write_native_sources(kind, p, src)
+        sources, guid = write_native_sources(kind, p, src)
         binaries = {}
         for t in targets:
             suffix = ".so" if t == "linux64" else ".dll"
