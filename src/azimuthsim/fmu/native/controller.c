@@ -111,18 +111,12 @@ static fmi2Status exit_initialization(as_controller *m) {
 /* core.py::ControllerCore.step */
 static fmi2Status do_step(as_controller *m, fmi2Real t, fmi2Real h) {
     as_common *b = &m->base;
-    char msg[AS_MSG], ts[40], hs[40];
-    int64_t n, time_ns, end_ns;
+    char msg[AS_MSG], ts[40];
+    int64_t n = 0, end_ns = 0;
     as_OuterCommand c;
-    if (b->log_calls) /* the texts only when they are logged: a step formats nothing */
-        as_call(b, "fmi2DoStep(currentCommunicationPoint = %s, communicationStepSize = %s)",
-                as_repr(t, ts), as_repr(h, hs));
-    if (!as_expect(b, "fmi2DoStep", AS_IN(AS_STEPPING), "stepping")) return fmi2Error;
-    time_ns = b->start_ns + b->tick * b->period_ns;
-    if (!as_whole_steps(h, b->period_ns, "outer period", &n, msg, sizeof msg) ||
-        !as_end_time(time_ns, n, b->period_ns, h, &end_ns, msg, sizeof msg) ||
-        !as_check_time(t, time_ns, msg, sizeof msg) ||
-        !controller_command(b->values, &c, msg, sizeof msg))
+    fmi2Status begun = as_step_begin(b, t, h, "outer period", &n, &end_ns, ts, msg, sizeof msg);
+    if (begun != fmi2OK) return begun;
+    if (!controller_command(b->values, &c, msg, sizeof msg))
         return as_discard(b, "step at t = %s s refused: %s", as_repr(t, ts), msg);
     if (!as_within_stop(b, end_ns, h, msg, sizeof msg)) /* FMI 2.0: fmi2Error */
         return as_fail(b, "step at t = %s s refused: %s", as_repr(t, ts), msg);

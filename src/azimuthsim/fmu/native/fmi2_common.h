@@ -759,6 +759,27 @@ static int as_check_time(double t_s, int64_t expected_ns, char *msg, size_t n) {
     return 1;
 }
 
+/* The checks every fmi2DoStep makes before the model's own, in core.py's order: the phase,
+   then whole_steps, check_end_time and check_time (fmi2Discard, with the reason). fmi2OK with
+   the step's number of periods and its end in `n` and `end_ns`; `ts` gets t as text for the
+   model's own messages. */
+static fmi2Status as_step_begin(as_common *b, double t, double h, const char *period_name,
+                                int64_t *n, int64_t *end_ns, char ts[40], char *msg,
+                                size_t size) {
+    char hs[40];
+    int64_t time_ns;
+    if (b->log_calls) /* the texts only when they are logged: a step formats nothing */
+        as_call(b, "fmi2DoStep(currentCommunicationPoint = %s, communicationStepSize = %s)",
+                as_repr(t, ts), as_repr(h, hs));
+    if (!as_expect(b, "fmi2DoStep", AS_IN(AS_STEPPING), "stepping")) return fmi2Error;
+    time_ns = b->start_ns + b->tick * b->period_ns;
+    if (!as_whole_steps(h, b->period_ns, period_name, n, msg, size) ||
+        !as_end_time(time_ns, *n, b->period_ns, h, end_ns, msg, size) ||
+        !as_check_time(t, time_ns, msg, size))
+        return as_discard(b, "step at t = %s s refused: %s", as_repr(t, ts), msg);
+    return fmi2OK;
+}
+
 /* core.check_finite */
 static int as_check_finite(const char *name, double v, const char *unit, char *msg, size_t n) {
     char t[40];

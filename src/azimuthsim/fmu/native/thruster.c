@@ -269,20 +269,16 @@ static int check_inputs(const as_thruster *m, char *msg, size_t n) {
 static fmi2Status do_step(as_thruster *m, fmi2Real t, fmi2Real h) {
     as_common *b = &m->base;
     const double *v = b->values;
-    char msg[AS_MSG], ts[40], hs[40];
-    int64_t n, time_ns, end_ns, stop, healthy;
+    char msg[AS_MSG], ts[40], ns[24];
+    int64_t n = 0, time_ns, end_ns = 0, stop, healthy;
     int external = v[AS_VR_external_outer_loop] != 0.0;
     double x[4], command[4];
     as_StepLoop cfg;
     as_array sp, xa, ca, out;
-    if (b->log_calls) /* the texts only when they are logged: a step formats nothing */
-        as_call(b, "fmi2DoStep(currentCommunicationPoint = %s, communicationStepSize = %s)",
-                as_repr(t, ts), as_repr(h, hs));
-    if (!as_expect(b, "fmi2DoStep", AS_IN(AS_STEPPING), "stepping")) return fmi2Error;
+    fmi2Status begun = as_step_begin(b, t, h, "inner period", &n, &end_ns, ts, msg, sizeof msg);
+    if (begun != fmi2OK) return begun;
     time_ns = b->start_ns + b->tick * b->period_ns;
-    if (!as_whole_steps(h, b->period_ns, "inner period", &n, msg, sizeof msg) ||
-        !as_end_time(time_ns, n, b->period_ns, h, &end_ns, msg, sizeof msg) ||
-        !as_check_time(t, time_ns, msg, sizeof msg) || !check_inputs(m, msg, sizeof msg))
+    if (!check_inputs(m, msg, sizeof msg))
         return as_discard(b, "step at t = %s s refused: %s", as_repr(t, ts), msg);
     if (!as_within_stop(b, end_ns, h, msg, sizeof msg)) /* FMI 2.0: fmi2Error */
         return as_fail(b, "step at t = %s s refused: %s", as_repr(t, ts), msg);
@@ -320,7 +316,7 @@ static fmi2Status do_step(as_thruster *m, fmi2Real t, fmi2Real h) {
     cfg.record = false;
     if (!fill_setpoint(m, n + 1, v[AS_VR_azimuth_setpoint_rad]))
         return as_fail(b, "step at t = %s s refused: out of memory for %s ticks", as_repr(t, ts),
-                       as_i64(n, hs));
+                       as_i64(n, ns));
     sp.data = m->setpoint;
     sp.rows = n + 1;
     sp.cols = 1;
