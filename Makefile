@@ -91,6 +91,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/soak_dp.py
 	$(BIN)/python benchmarks/level1.py
 	$(BIN)/python benchmarks/capability.py
+	$(BIN)/python benchmarks/allocation.py
 
 clean:
 	rm -rf $(VENV) $(LATEST) out build dist *.egg-info src/*.egg-info

@@ -494,7 +494,8 @@ def test_solver_failure_falls_back_to_pinv(method: str, mode: str) -> None:
     n = len(specs)
     # no refinement (the raw solver answer); an explicit slack weight gives the bare solver
     # without the stiff second solve of allocation/retry.py, whose internals are patched here
-    al = make_allocator(method, specs, polish=False, slack_weight=DEFAULT_SLACK_WEIGHT)
+    al = make_allocator(method, specs, polish=False, slack_weight=DEFAULT_SLACK_WEIGHT,
+                        solver="osqp")
     al._prob = _BrokenSolver(mode, 8, al._l.size)  # type: ignore[attr-defined]
     a0 = np.array([0.2, -0.1, 3.0, 0.0, 0.0])
     lim = np.full(n, math.radians(9))
@@ -517,7 +518,8 @@ def test_solver_failure_falls_back_to_pinv(method: str, mode: str) -> None:
 def test_warm_started_solver_recovers_after_a_failure() -> None:
     specs = reference_layout()
     n = len(specs)
-    al = make_allocator("qp", specs, slack_weight=DEFAULT_SLACK_WEIGHT)  # the bare solver
+    # the bare OSQP path (the active-set solver would answer without it)
+    al = make_allocator("qp", specs, slack_weight=DEFAULT_SLACK_WEIGHT, solver="osqp")
     real = al._prob  # type: ignore[attr-defined]
     al._prob = _BrokenSolver("nan", 8, al._l.size)  # type: ignore[attr-defined]
     tau = np.array([1.8e6, 5e4, 1e7])  # the bow azimuth would exceed 500 kN in the pinv split

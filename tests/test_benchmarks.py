@@ -48,6 +48,24 @@ def test_benchmark_script_runs_quick(tmp_path: Path) -> None:
     assert data["cli"]["help_s"] > 0 and data["cli"]["step_s"] > 0
 
 
+def test_allocation_benchmark_runs_quick(tmp_path: Path) -> None:
+    """benchmarks/allocation.py at 20 calls: both solvers on every sequence, the ratio that of
+    the medians it reports, and its own check (no certified OSQP answer beaten) passed."""
+    out = tmp_path / "allocation.json"
+    res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "allocation.py"),
+                          "--calls", "20", "--out", str(out)], capture_output=True, text=True,
+                         check=False, timeout=600)
+    assert res.returncode == 0, res.stderr
+    data = json.loads(out.read_text())
+    assert [(r["sequence"], r["method"]) for r in data["rows"]] == [
+        (s, m) for s in ("A", "B", "C") for m in ("qp", "qp-slew")]
+    for r in data["rows"]:
+        assert r["ratio_median_osqp_over_active_set"] == pytest.approx(
+            r["osqp"]["median_us"] / r["active-set"]["median_us"], rel=1e-9)
+        assert sum(r["active-set"]["statuses"].values()) == 20
+        assert r["worst_cost_excess_where_certified"] <= 1e-6
+
+
 @pytest.mark.parametrize("n", [1, 7])
 def test_advance_batch_equals_single_advances(reference_params: SlewingParams, n: int) -> None:
     c = plant_constants(reference_params)

@@ -1,4 +1,4 @@
-"""Constrained allocation as one convex QP, solved with OSQP.
+"""Constrained allocation as one convex QP, solved exactly by an active-set method (or OSQP).
 
 Problem (extended thrust formulation, Fossen 2021, Handbook of Marine Craft Hydrodynamics and
 Motion Control, 2nd ed., ch. 11; the slack formulation of Johansen & Fossen 2013, "Control
@@ -27,14 +27,20 @@ How it is solved (docs/allocation.md has the measurements behind each step):
    with the equality B u + s = tau, ADMM crawled whenever s != 0 at the optimum.)
 2. u0 = the weighted least-norm answer (pinv.py). If it breaks no inequality it *is* the
    demand-exact optimum and OSQP is not called (most DP ticks).
-3. Otherwise OSQP (Stellato et al. 2020, "OSQP: an operator splitting solver for quadratic
-   programs", Math. Prog. Comp. 12, 637-672) solves for v = u - u0, set up once and updated per call
-   (q, bounds, and for qp-slew the wedge rows of A), warm-started, without its own Ruiz scaling.
+3. Otherwise (``solver="active-set"``, the default) the dual active-set method of Goldfarb &
+   Idnani (1983; active_set.py) finds the exact optimum: the penalized problem (in slack form,
+   its cost divided by Q, for conditioning), then the demand-exact one unless the first proves
+   the demand unreachable; each warm-started from its last active set (``_active_set``). On
+   numerical trouble it hands over to OSQP, steps 4-6.
+4. With ``solver="osqp"`` (or after that trouble) OSQP (Stellato et al. 2020, "OSQP: an
+   operator splitting solver for quadratic programs", Math. Prog. Comp. 12, 637-672) solves
+   for v = u - u0, set up once and updated per call (q, bounds, and for qp-slew the wedge rows
+   of A), warm-started, without its own Ruiz scaling.
    The shift makes OSQP's relative termination see |W u| instead of Q |tau|.
-4. The active set of the ADMM iterate is refined to the exact KKT point (``_refine``: the
+5. The active set of the ADMM iterate is refined to the exact KKT point (``_refine``: the
    polishing idea of OSQP in numpy, checked for feasibility and multiplier signs), first with
    B u = tau as an equality (demand met exactly, no 1/Q bias), else for the penalized cost.
-5. If OSQP raises or returns non-finite values, pinv + saturation (+ wedge projection for
+6. If OSQP raises or returns non-finite values, pinv + saturation (+ wedge projection for
    qp-slew) answers with status "solver-fallback"; if it stops at its iteration cap,
    the better (by the QP's cost) of its admissible iterate and that fallback is returned.
 """
@@ -47,8 +53,10 @@ from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
+from numpy.typing import NDArray
 from scipy.linalg.lapack import dgesv as _dgesv
 
+from azimuthsim.dp.allocation.active_set import INFEASIBLE, OPTIMAL, solve_qp
 from azimuthsim.dp.allocation.base import (
     DEFAULT_SHORTFALL_TOL,
     AllocationResult,
@@ -74,8 +82,9 @@ from azimuthsim.dp.layout import ThrusterSpec
 from azimuthsim.errors import InputError
 
 DEFAULT_SLACK_WEIGHT = 1e6  # Q, scaled units (see retry.py for the second, stiffer solve)
-QP_OPTIONS = ("weights", "shortfall_tol", "slack_weight", "polygon_sides", "eps_abs", "eps_rel",
-              "max_iter", "polish", "osqp_settings")
+QP_OPTIONS = ("weights", "shortfall_tol", "slack_weight", "polygon_sides", "solver", "eps_abs",
+              "eps_rel", "max_iter", "polish", "osqp_settings")
+SOLVERS = ("active-set", "osqp")
 
 FIRST_CHUNK_ITER = 25  # OSQP runs in chunks of 25, 50, 100, ... iterations (see _solve); the
 # refinement after each chunk usually certifies the active set after the first (median qp-slew
@@ -150,12 +159,13 @@ class QpAllocator:
     """``make_allocator("qp", specs, ...)``; see the module docstring for the problem.
 
     Options: ``weights`` (per thruster, default 1), ``slack_weight`` Q (default 1e6, in scaled
-    units where the weights are O(1)), ``polygon_sides`` N (default 16, >= 4), OSQP ``eps_abs`` /
+    units where the weights are O(1)), ``polygon_sides`` N (default 16, >= 4), ``solver``
+    ("active-set", the default, or "osqp": steps 3 and 4), OSQP ``eps_abs`` /
     ``eps_rel`` (default 1e-6), ``max_iter`` (4000 ADMM iterations per call, over all chunks:
     an iteration cap, never a wall-clock limit, so that an allocation does not depend on the
-    machine's load), ``polish`` (True: the shortcut of step 2 and the refinement
-    of step 4), ``osqp_settings`` (passed on to OSQP), ``shortfall_tol`` (1e-4, scaled, for status
-    "ok").
+    machine's load), ``polish`` (True: the shortcut of step 2, the active set of step 3 and the
+    refinement of step 5; False: OSQP's raw iterate), ``osqp_settings`` (passed on to OSQP),
+    ``shortfall_tol`` (1e-4, scaled, for status "ok").
 
     Diagnostics of the latest call: ``last_solver_status``, ``last_iterations``,
     ``last_refined`` ("pinv-feasible", "demand-exact", "penalized" or "no").
@@ -167,8 +177,8 @@ class QpAllocator:
     def __init__(self, specs: tuple[ThrusterSpec, ...], *, weights: Sequence[float] | None = None,
                  shortfall_tol: float = DEFAULT_SHORTFALL_TOL,
                  slack_weight: float = DEFAULT_SLACK_WEIGHT,
-                 polygon_sides: int = 16, eps_abs: float = 1e-6, eps_rel: float = 1e-6,
-                 max_iter: int = 4000, polish: bool = True,
+                 polygon_sides: int = 16, solver: str = "active-set", eps_abs: float = 1e-6,
+                 eps_rel: float = 1e-6, max_iter: int = 4000, polish: bool = True,
                  osqp_settings: Mapping[str, Any] | None = None) -> None:
         self.specs = specs
         g = self._geom = make_geometry(specs, weights)
@@ -176,6 +186,9 @@ class QpAllocator:
         Q = _positive("slack_weight", slack_weight)
         N = int(_positive("polygon_sides", polygon_sides, integer=True, minimum=3.5))
         self._max_iter = int(_positive("max_iter", max_iter, integer=True))
+        if solver not in SOLVERS:
+            raise InputError(f"solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
+        self.solver = solver
         self._first_chunk = min(FIRST_CHUNK_ITER, self._max_iter)
         settings: dict[str, Any] = {
             "eps_abs": _positive("eps_abs", eps_abs), "eps_rel": _positive("eps_rel", eps_rel),
@@ -252,6 +265,12 @@ class QpAllocator:
             self._prob.setup(P, np.zeros(m), A, self._l.copy(), self._h.copy(), settings)
         except SolverError:  # pragma: no cover - defensive
             self._prob = None
+        # the largest u^T W u within the thrust bounds (active-set solver: _active_set)
+        self._u_max = float(np.sum(g.col_weight * np.maximum(g.col_lo_s ** 2, g.col_hi_s ** 2)))
+        # active-set solver: the last active sets, as row keys (row, or n_rows + row if upper)
+        self._warm: dict[str, NDArray[np.int64]] = {}
+        self._H_slack = 2.0 * np.diag(np.concatenate([g.col_weight / Q, np.ones(3)]))
+        self._slack_cols = np.eye(3)
         self.last_solver_status = "not-run"  # diagnostics of the latest call
         self.last_iterations = 0
         self.last_refined = "no"
@@ -426,10 +445,6 @@ class QpAllocator:
         the demand is feasible, instead of O(Q |tau|) - so the power-optimal split is resolved
         and the active set it finds is the right one to refine.
         """
-        prob = self._prob
-        if prob is None:
-            self.last_solver_status = "no-solver"
-            return None
         g = self._geom
         lo, hi = self._bounds(avail, wedges)
         q = self._q_of_tau @ tau_s  # in u
@@ -452,6 +467,14 @@ class QpAllocator:
             self.last_iterations = 0
             self.last_refined = "pinv-feasible"
             return u0, True
+        if self.solver == "active-set" and self._polish:
+            exact = self._active_set(q, tau_s, A, lo, hi)
+            if exact is not None:
+                return exact
+        prob = self._prob  # OSQP: chosen, or the active set ran into numerical trouble
+        if prob is None:
+            self.last_solver_status = "no-solver"
+            return None
         lo_v, hi_v = np.maximum(lo - z0, -_OSQP_INF), np.minimum(hi - z0, _OSQP_INF)
         self.last_refined = "no"
         self.last_iterations = 0
@@ -483,6 +506,76 @@ class QpAllocator:
                 self.last_iterations = done
                 return x, solved
             chunk *= 2  # not certified yet: continue ADMM from where it stopped
+
+    def _active_set(self, q: Floats, tau_s: Floats, A: Floats, lo: Floats, hi: Floats
+                    ) -> tuple[Floats, bool] | None:
+        """The exact optimum by the dual active-set method (active_set.py): (u, True), or None
+        when it ran into numerical trouble (then OSQP answers, as with ``solver="osqp"``).
+
+        The same answer as the refinement after OSQP aims at (_refine): with B u = tau as an
+        equality and the cost u^T W u (the demand met exactly, the limit Q -> infinity) if some
+        u meets the demand within the rows, else the optimum of the condensed cost with the
+        slack weight Q. Solved in the other order, the penalized problem first: its optimum
+        u_p bounds the demand-exact one, J(u_p) <= J(u*) = u*^T W u* <= U_max (the largest
+        u^T W u the thrust bounds allow), so J(u_p) > U_max proves that no u meets the demand
+        and the second solve is skipped - on a saturated tick, the costly one (the method has
+        to add rows until the demand is shown unreachable). Rows with l = h are equalities;
+        every finite bound of the others is one one-sided inequality. Each problem starts from
+        its active set of the last call (stable row keys: row, or n_rows + row for an upper
+        bound), the exact one from the penalized one's when it has none.
+        """
+        eq = lo == hi
+        ids = np.concatenate([np.flatnonzero(~eq & (lo > -0.5 * _OSQP_INF)),
+                              lo.size + np.flatnonzero(~eq & (hi < 0.5 * _OSQP_INF))])
+        C = np.vstack([A, -A])[ids]  # key r: row r as A_r u >= l_r; n_rows + r: -A_r u >= -h_r
+        c = np.concatenate([lo, -hi])[ids]
+        E_rows, e_rows = A[eq], lo[eq]
+        B = self._geom.B_s
+        self.last_solver_status = "active-set"
+
+        def start(key: str) -> list[int]:  # the last active set, as positions in C
+            last = self._warm.get(key)
+            if last is None or not ids.size:
+                return []
+            pos = np.searchsorted(ids, last)
+            ok = (pos < ids.size) & (ids[np.minimum(pos, ids.size - 1)] == last)
+            return [int(k) for k in pos[ok]]
+
+        # the penalized problem in its slack form, its cost divided by Q: with v = (u, s),
+        # minimize u^T W u / Q + s^T s subject to B u + s = tau and the rows - the condensed
+        # cost's optimum (s = tau - B u), but multipliers of the size of the shortfall instead
+        # of Q times it (P's ~1e8 left rows 1e-7 off after round-off)
+        m = self._geom.m
+        pad = np.zeros((C.shape[0], 3))
+        pen = solve_qp(self._H_slack, np.zeros(m + 3),
+                       np.vstack([np.hstack([B, self._slack_cols]),
+                                  np.hstack([E_rows, np.zeros((E_rows.shape[0], 3))])]),
+                       np.concatenate([tau_s, e_rows]), np.hstack([C, pad]), c,
+                       start_active=start("penalized"), feas_tol=_FEAS_TOL)
+        steps = pen.steps
+        self.last_iterations = steps
+        if pen.x is None:
+            self.last_solver_status = "active-set: numerical trouble, OSQP asked"
+            return None
+        self._warm["penalized"] = ids[list(pen.active)]
+        u_pen, s_pen = pen.x[:m], pen.x[m:]
+        j_pen = float(u_pen @ (self._geom.col_weight * u_pen) + self._Q * (s_pen @ s_pen))
+        if j_pen <= self._u_max * (1.0 + 1e-9):  # the demand may be reachable: B u = tau
+            first = start("demand-exact") or list(pen.active)
+            ex = solve_qp(self._W2, self._zero_m, np.vstack([B, E_rows]),
+                          np.concatenate([tau_s, e_rows]), C, c, start_active=first,
+                          feas_tol=_FEAS_TOL)
+            steps += ex.steps
+            self.last_iterations = steps
+            if ex.status == OPTIMAL and ex.x is not None:
+                self._warm["demand-exact"] = ids[list(ex.active)]
+                self.last_refined = "demand-exact"
+                return ex.x, True
+            if ex.status != INFEASIBLE:
+                self.last_solver_status = "active-set: numerical trouble, OSQP asked"
+                return None
+        self.last_refined = "penalized"
+        return u_pen, True
 
     def _osqp_run(self, prob: OsqpSolver, q: Floats, lo: Floats, hi: Floats,
                   Ax: Floats | None, max_iter: int, update: bool) -> tuple[Floats, Floats, int]:
