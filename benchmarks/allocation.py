@@ -31,18 +31,12 @@ import numpy as np
 
 from azimuthsim import __version__
 from azimuthsim.dp.allocation import make_allocator
-from azimuthsim.dp.layout import ThrusterSpec
 
-SPECS = (
-    ThrusterSpec(name="az-ps", kind="azimuth", x_m=-64.0, y_m=-7.0, max_thrust_N=800e3),
-    ThrusterSpec(name="az-sb", kind="azimuth", x_m=-64.0, y_m=7.0, max_thrust_N=800e3),
-    ThrusterSpec(name="az-bow", kind="azimuth", x_m=50.0, y_m=0.0, max_thrust_N=500e3,
-                 forbidden_sectors_rad=((math.radians(160), math.radians(200)),)),
-    ThrusterSpec(name="tun-1", kind="tunnel", x_m=62.0, y_m=0.0, max_thrust_N=250e3,
-                 reverse_thrust_fraction=1.0),
-    ThrusterSpec(name="tun-2", kind="tunnel", x_m=58.0, y_m=0.0, max_thrust_N=250e3,
-                 reverse_thrust_fraction=1.0),
-)
+# the layout of the table in docs/allocation.md: tests/test_allocation.py's reference layout
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from test_allocation import reference_layout
+
+SPECS = reference_layout()
 WARM_UP = 200
 SOLVERS = ("active-set", "osqp")
 

@@ -20,8 +20,8 @@ from scipy.optimize import minimize
 from azimuthsim.dp.allocation import STATUS_OK, STATUS_SATURATED, make_allocator
 from azimuthsim.dp.allocation.active_set import FAILED, INFEASIBLE, OPTIMAL, solve_qp
 from azimuthsim.dp.allocation.qp import DEFAULT_SLACK_WEIGHT
-from azimuthsim.dp.layout import ThrusterSpec
 from azimuthsim.errors import InputError
+from test_allocation import reference_layout  # the 140 m vessel of docs/allocation.md
 
 FAST = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
@@ -157,21 +157,6 @@ def test_a_small_problem_by_hand() -> None:
 
 # --- the allocators: the active-set solver against OSQP + refinement ------------------------
 
-def layout() -> tuple[ThrusterSpec, ...]:
-    """tests/test_allocation.py's reference layout: a 140 m vessel, two stern azimuths, a bow
-    azimuth with a sector, two tunnels."""
-    return (
-        ThrusterSpec(name="az-ps", kind="azimuth", x_m=-64.0, y_m=-7.0, max_thrust_N=800e3),
-        ThrusterSpec(name="az-sb", kind="azimuth", x_m=-64.0, y_m=7.0, max_thrust_N=800e3),
-        ThrusterSpec(name="az-bow", kind="azimuth", x_m=50.0, y_m=0.0, max_thrust_N=500e3,
-                     forbidden_sectors_rad=((math.radians(160), math.radians(200)),)),
-        ThrusterSpec(name="tun-1", kind="tunnel", x_m=62.0, y_m=0.0, max_thrust_N=250e3,
-                     reverse_thrust_fraction=1.0),
-        ThrusterSpec(name="tun-2", kind="tunnel", x_m=58.0, y_m=0.0, max_thrust_N=250e3,
-                     reverse_thrust_fraction=1.0),
-    )
-
-
 def qp_cost(al: Any, res: Any) -> float:
     return float(al._cost(res))  # the QP's own objective of a final answer
 
@@ -189,7 +174,7 @@ def test_the_allocation_is_never_worse_than_osqps(method: str, frac: tuple[float
     (then it is the exact optimum) the two agree to round-off, and the active set's QP cost is
     never above it. (An uncertified OSQP iterate can sit outside a polygon row; after the
     clipping to the thrust circle its cost may then be a little lower than the optimum's.)"""
-    specs = layout()
+    specs = reference_layout()
     tau = np.array(frac) * np.array([2.1e6, 1.6e6, 8.0e7])
     a0 = np.array([*az, 0.0, 0.0])
     avail = np.array(avail_l)
@@ -209,7 +194,7 @@ def test_the_allocation_is_never_worse_than_osqps(method: str, frac: tuple[float
 def test_a_saturated_demand_skips_the_demand_exact_solve() -> None:
     """Far beyond the capacity J(u_p) > U_max proves the demand unreachable: one solve, the
     penalized one, and the answer is OSQP's penalized optimum."""
-    specs = layout()
+    specs = reference_layout()
     tau = np.array([5e6, 4e6, 3e8])
     args = (tau, np.zeros(5), np.ones(5, bool), np.full(5, 0.3))
     for method in ("qp", "qp-slew"):
@@ -230,7 +215,7 @@ def test_a_saturated_demand_skips_the_demand_exact_solve() -> None:
 def test_a_just_reachable_demand_is_met_exactly() -> None:
     """Just inside the capacity the penalized optimum misses by the 1/Q bias; the demand-exact
     solve that follows meets it to round-off (status ok, no stiff second solve needed)."""
-    specs = layout()
+    specs = reference_layout()
     al = make_allocator("qp", specs, slack_weight=DEFAULT_SLACK_WEIGHT)
     # the two stern azimuths and the bow one all astern at full thrust, less a hair
     tau = np.array([-(800e3 + 800e3 + 500e3) * math.cos(math.pi / 16) * 0.999, 0.0, 0.0])
@@ -242,7 +227,7 @@ def test_a_just_reachable_demand_is_met_exactly() -> None:
 
 def test_the_solver_option_is_checked() -> None:
     with pytest.raises(InputError, match="solver must be one of active-set, osqp"):
-        make_allocator("qp", layout(), solver="cvxopt")
+        make_allocator("qp", reference_layout(), solver="cvxopt")
 
 
 def test_dependent_equalities_are_reduced_and_contradicting_ones_infeasible() -> None:
@@ -263,7 +248,7 @@ def test_one_azimuth_frozen_on_a_ray_with_a_yaw_demand_is_answered_by_the_active
     equality row) and a small yaw demand. The demand-exact rows B u = tau and the boxed and ray
     rows are 10 equalities on 8 unknowns, dependent: reduced, they are contradicting (the ray
     gives no yaw), so the demand is unreachable and the penalized answer stands."""
-    al = make_allocator("qp-slew", layout(), slack_weight=DEFAULT_SLACK_WEIGHT)
+    al = make_allocator("qp-slew", reference_layout(), slack_weight=DEFAULT_SLACK_WEIGHT)
     # hypothesis's 4.8 N m (within the "ok" tolerance) and a yaw demand far beyond it
     for yaw_Nm, status in ((-4.768, STATUS_OK), (-5e6, STATUS_SATURATED)):
         res = al.allocate(np.array([0.0, 0.0, yaw_Nm]), np.zeros(5),
@@ -272,3 +257,28 @@ def test_one_azimuth_frozen_on_a_ray_with_a_yaw_demand_is_answered_by_the_active
         assert al.last_refined == "penalized"  # type: ignore[attr-defined]
         assert res.status == status
         assert res.thrust_N[2] <= 1e-6 * 5e5  # along x at the bow: of no use for yaw
+
+
+@pytest.mark.parametrize("method", ["qp", "qp-slew"])
+def test_the_history_of_calls_changes_the_work_not_the_answers(method: str) -> None:
+    """One allocator fed a walk of demands from idle to 1.3 x the capacity (warm starts, and
+    the demand-exact problem solved first after a demand-exact answer) gives each tick the
+    answer of a fresh allocator (cold, penalized first), to round-off."""
+    specs = reference_layout()
+    rng = np.random.default_rng(11)
+    cap = np.array([2.1e6, 1.6e6, 8.0e7])
+    taus = 1.3 * cap * np.tanh(np.cumsum(rng.normal(0, 0.08, (150, 3)), axis=0))
+    avail, slew = np.ones(5, bool), np.full(5, math.radians(9.0))
+    warm = make_allocator(method, specs, slack_weight=DEFAULT_SLACK_WEIGHT)
+    az = np.zeros(5)
+    modes = set()
+    for tau in taus:
+        a = warm.allocate(tau, az, avail, slew)
+        fresh = make_allocator(method, specs, slack_weight=DEFAULT_SLACK_WEIGHT)
+        b = fresh.allocate(tau, az, avail, slew)
+        assert warm.last_refined == fresh.last_refined  # type: ignore[attr-defined]
+        modes.add(warm.last_refined)  # type: ignore[attr-defined]
+        np.testing.assert_allclose(a.thrust_N, b.thrust_N, rtol=0, atol=1e-7 * 8e5)
+        np.testing.assert_allclose(a.azimuth_rad, b.azimuth_rad, rtol=0, atol=1e-7)
+        az = a.azimuth_rad.copy()
+    assert {"demand-exact", "penalized"} <= modes  # both orders were exercised

@@ -56,7 +56,12 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 from scipy.linalg.lapack import dgesv as _dgesv
 
-from azimuthsim.dp.allocation.active_set import INFEASIBLE, OPTIMAL, solve_qp
+from azimuthsim.dp.allocation.active_set import (
+    FAILED,
+    OPTIMAL,
+    QpSolution,
+    solve_qp,
+)
 from azimuthsim.dp.allocation.base import (
     DEFAULT_SHORTFALL_TOL,
     AllocationResult,
@@ -269,6 +274,7 @@ class QpAllocator:
         self._u_max = float(np.sum(g.col_weight * np.maximum(g.col_lo_s ** 2, g.col_hi_s ** 2)))
         # active-set solver: the last active sets, as row keys (row, or n_rows + row if upper)
         self._warm: dict[str, NDArray[np.int64]] = {}
+        self._last_mode = "no"  # the kind of the last active-set answer (which to solve first)
         self._H_slack = 2.0 * np.diag(np.concatenate([g.col_weight / Q, np.ones(3)]))
         self._slack_cols = np.eye(3)
         self.last_solver_status = "not-run"  # diagnostics of the latest call
@@ -515,67 +521,100 @@ class QpAllocator:
         The same answer as the refinement after OSQP aims at (_refine): with B u = tau as an
         equality and the cost u^T W u (the demand met exactly, the limit Q -> infinity) if some
         u meets the demand within the rows, else the optimum of the condensed cost with the
-        slack weight Q. Solved in the other order, the penalized problem first: its optimum
-        u_p bounds the demand-exact one, J(u_p) <= J(u*) = u*^T W u* <= U_max (the largest
-        u^T W u the thrust bounds allow), so J(u_p) > U_max proves that no u meets the demand
-        and the second solve is skipped - on a saturated tick, the costly one (the method has
-        to add rows until the demand is shown unreachable). Rows with l = h are equalities;
-        every finite bound of the others is one one-sided inequality. Each problem starts from
-        its active set of the last call (stable row keys: row, or n_rows + row for an upper
-        bound), the exact one from the penalized one's when it has none.
+        slack weight Q. Which problem is solved first follows the last call: after a
+        demand-exact answer the demand-exact problem (if it is feasible, it is the answer; if
+        not, the penalized one is); otherwise the penalized problem, whose optimum u_p bounds
+        the demand-exact one, J(u_p) <= J(u*) = u*^T W u* <= U_max (the largest u^T W u the
+        thrust bounds allow), so J(u_p) > U_max proves that no u meets the demand and the
+        second solve is skipped - on a saturated tick, the costly one (the method has to add
+        rows until the demand is shown unreachable). The order changes the work, never the
+        answer. Rows with l = h are equalities; every finite bound of the others is one
+        one-sided inequality. Each problem starts from its active set of the last call (stable
+        row keys: row, or n_rows + row for an upper bound).
         """
         eq = lo == hi
         ids = np.concatenate([np.flatnonzero(~eq & (lo > -0.5 * _OSQP_INF)),
                               lo.size + np.flatnonzero(~eq & (hi < 0.5 * _OSQP_INF))])
         C = np.vstack([A, -A])[ids]  # key r: row r as A_r u >= l_r; n_rows + r: -A_r u >= -h_r
         c = np.concatenate([lo, -hi])[ids]
-        E_rows, e_rows = A[eq], lo[eq]
-        B = self._geom.B_s
+        rows = (ids, C, c, A[eq], lo[eq])
         self.last_solver_status = "active-set"
+        self.last_iterations = 0
+        if self._last_mode == "demand-exact":
+            ex = self._demand_exact(tau_s, rows, [])
+            if ex is not None and ex.status == OPTIMAL and ex.x is not None:
+                return self._answer("demand-exact", ex.x)
+            pen = self._penalized(tau_s, rows) if ex is not None else None
+            if pen is None:  # (an exact problem that is not infeasible: trouble too)
+                self._trouble()
+                return None
+            return self._answer("penalized", pen[0])
+        got = self._penalized(tau_s, rows)
+        if got is None:
+            self._trouble()
+            return None
+        u_pen, j_pen, active = got
+        if j_pen <= self._u_max * (1.0 + 1e-9):  # the demand may be reachable: B u = tau
+            ex = self._demand_exact(tau_s, rows, active)
+            if ex is None:
+                self._trouble()
+                return None
+            if ex.status == OPTIMAL and ex.x is not None:
+                return self._answer("demand-exact", ex.x)
+        return self._answer("penalized", u_pen)
 
-        def start(key: str) -> list[int]:  # the last active set, as positions in C
-            last = self._warm.get(key)
-            if last is None or not ids.size:
-                return []
-            pos = np.searchsorted(ids, last)
-            ok = (pos < ids.size) & (ids[np.minimum(pos, ids.size - 1)] == last)
-            return [int(k) for k in pos[ok]]
+    def _answer(self, mode: str, u: Floats) -> tuple[Floats, bool]:
+        self.last_refined = self._last_mode = mode
+        return u, True
 
-        # the penalized problem in its slack form, its cost divided by Q: with v = (u, s),
-        # minimize u^T W u / Q + s^T s subject to B u + s = tau and the rows - the condensed
-        # cost's optimum (s = tau - B u), but multipliers of the size of the shortfall instead
-        # of Q times it (P's ~1e8 left rows 1e-7 off after round-off)
+    def _trouble(self) -> None:
+        self.last_solver_status = "active-set: numerical trouble, OSQP asked"
+        self._last_mode = "no"
+
+    def _start(self, key: str, ids: NDArray[np.int64]) -> list[int]:
+        """The last active set of problem ``key``, as positions in this call's rows."""
+        last = self._warm.get(key)
+        if last is None or not ids.size:
+            return []
+        pos = np.searchsorted(ids, last)
+        ok = (pos < ids.size) & (ids[np.minimum(pos, ids.size - 1)] == last)
+        return [int(k) for k in pos[ok]]
+
+    def _demand_exact(self, tau_s: Floats, rows: tuple[Any, ...], fallback_start: list[int]
+                      ) -> QpSolution | None:
+        """min u^T W u subject to B u = tau and the rows; None on numerical trouble."""
+        ids, C, c, E_rows, e_rows = rows
+        first = self._start("demand-exact", ids) or fallback_start
+        ex = solve_qp(self._W2, self._zero_m, np.vstack([self._geom.B_s, E_rows]),
+                      np.concatenate([tau_s, e_rows]), C, c, start_active=first,
+                      feas_tol=_FEAS_TOL)
+        self.last_iterations += ex.steps
+        if ex.status == OPTIMAL:
+            self._warm["demand-exact"] = ids[list(ex.active)]
+        return None if ex.status == FAILED else ex
+
+    def _penalized(self, tau_s: Floats, rows: tuple[Any, ...]
+                   ) -> tuple[Floats, float, list[int]] | None:
+        """(u_p, J(u_p), its active rows) of the penalized problem; None on numerical trouble.
+
+        In slack form with the cost divided by Q: with v = (u, s), minimize u^T W u / Q + s^T s
+        subject to B u + s = tau and the rows - the condensed cost's optimum (s = tau - B u),
+        but multipliers of the size of the shortfall instead of Q times it (the condensed P's
+        condition number of ~1e8 left rows 1e-7 off after round-off)."""
+        ids, C, c, E_rows, e_rows = rows
         m = self._geom.m
-        pad = np.zeros((C.shape[0], 3))
         pen = solve_qp(self._H_slack, np.zeros(m + 3),
-                       np.vstack([np.hstack([B, self._slack_cols]),
+                       np.vstack([np.hstack([self._geom.B_s, self._slack_cols]),
                                   np.hstack([E_rows, np.zeros((E_rows.shape[0], 3))])]),
-                       np.concatenate([tau_s, e_rows]), np.hstack([C, pad]), c,
-                       start_active=start("penalized"), feas_tol=_FEAS_TOL)
-        steps = pen.steps
-        self.last_iterations = steps
-        if pen.x is None:
-            self.last_solver_status = "active-set: numerical trouble, OSQP asked"
+                       np.concatenate([tau_s, e_rows]), np.hstack([C, np.zeros((C.shape[0], 3))]),
+                       c, start_active=self._start("penalized", ids), feas_tol=_FEAS_TOL)
+        self.last_iterations += pen.steps
+        if pen.status != OPTIMAL or pen.x is None:
             return None
         self._warm["penalized"] = ids[list(pen.active)]
         u_pen, s_pen = pen.x[:m], pen.x[m:]
         j_pen = float(u_pen @ (self._geom.col_weight * u_pen) + self._Q * (s_pen @ s_pen))
-        if j_pen <= self._u_max * (1.0 + 1e-9):  # the demand may be reachable: B u = tau
-            first = start("demand-exact") or list(pen.active)
-            ex = solve_qp(self._W2, self._zero_m, np.vstack([B, E_rows]),
-                          np.concatenate([tau_s, e_rows]), C, c, start_active=first,
-                          feas_tol=_FEAS_TOL)
-            steps += ex.steps
-            self.last_iterations = steps
-            if ex.status == OPTIMAL and ex.x is not None:
-                self._warm["demand-exact"] = ids[list(ex.active)]
-                self.last_refined = "demand-exact"
-                return ex.x, True
-            if ex.status != INFEASIBLE:
-                self.last_solver_status = "active-set: numerical trouble, OSQP asked"
-                return None
-        self.last_refined = "penalized"
-        return u_pen, True
+        return u_pen, j_pen, list(pen.active)
 
     def _osqp_run(self, prob: OsqpSolver, q: Floats, lo: Floats, hi: Floats,
                   Ax: Floats | None, max_iter: int, update: bool) -> tuple[Floats, Floats, int]:
