@@ -282,3 +282,44 @@ def test_the_history_of_calls_changes_the_work_not_the_answers(method: str) -> N
         np.testing.assert_allclose(a.azimuth_rad, b.azimuth_rad, rtol=0, atol=1e-7)
         az = a.azimuth_rad.copy()
     assert {"demand-exact", "penalized"} <= modes  # both orders were exercised
+
+
+def test_dp_probes_give_osqps_verdicts(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A subset of dp-capability's probes (HYSY 286, hydraulic, qp-slew, 90 deg, Beaufort 6.5
+    held and 9 not held, 240 s from rest): the exact allocation gives the OSQP runs' maximum
+    position error to 1 mm (measured: 1e-10 m to 1.2e-4 m, the larger where OSQP's answers were
+    uncertified), so the same verdict against the 5 m footprint."""
+    from dataclasses import replace
+
+    from azimuthsim.dp.allocation import qp as qp_module
+    from azimuthsim.dp.metrics import dp_metrics
+    from azimuthsim.dp.scenario import load_scenario
+    from azimuthsim.dp.simulator import simulate_dp
+    from azimuthsim.studies.beaufort import beaufort_environment
+
+    sc = load_scenario("station-keeping")
+
+    def probe(beaufort: float) -> float:
+        b = beaufort_environment(beaufort)
+        came_from = sc.setpoints[0].heading_rad + math.pi / 2
+        env = replace(sc.environment, wind_speed_m_per_s=b.wind_speed_m_per_s,
+                      significant_wave_height_m=b.significant_wave_height_m,
+                      peak_period_s=b.peak_period_s, current_speed_m_per_s=b.current_speed_m_per_s,
+                      wind_from_n_rad=came_from, wave_from_n_rad=came_from,
+                      current_to_n_rad=came_from + math.pi)
+        run = simulate_dp(replace(sc, environment=env, duration_s=240.0, metrics_start_s=100.0,
+                                  seed=1), thrusters="hydraulic", allocator="qp-slew")
+        return float(dp_metrics(run)["max_position_error_m"])
+
+    ours = {b: probe(b) for b in (6.5, 9.0)}
+    original = qp_module.QpAllocator.__init__
+
+    def with_osqp(self: Any, specs: Any, **options: Any) -> None:
+        original(self, specs, **{"solver": "osqp", **options})
+
+    monkeypatch.setattr(qp_module.QpAllocator, "__init__", with_osqp)
+    ref = {b: probe(b) for b in (6.5, 9.0)}
+    for b in ours:
+        assert abs(ours[b] - ref[b]) <= 1e-3, (b, ours[b], ref[b])
+        assert (ours[b] <= 5.0) == (ref[b] <= 5.0)
+    assert ours[6.5] <= 5.0 < ours[9.0]  # one held, one not: the verdicts are tested both ways
