@@ -260,28 +260,72 @@ def test_one_azimuth_frozen_on_a_ray_with_a_yaw_demand_is_answered_by_the_active
 
 
 @pytest.mark.parametrize("method", ["qp", "qp-slew"])
-def test_the_history_of_calls_changes_the_work_not_the_answers(method: str) -> None:
-    """One allocator fed a walk of demands from idle to 1.3 x the capacity (warm starts, and
-    the demand-exact problem solved first after a demand-exact answer) gives each tick the
-    answer of a fresh allocator (cold, penalized first), to round-off."""
+@pytest.mark.parametrize("walk", ["weather", "failures"])
+def test_the_history_of_calls_changes_the_work_not_the_answers(method: str, walk: str) -> None:
+    """One allocator fed a sequence of demands (warm starts, and the demand-exact problem solved
+    first after a demand-exact answer) gives each tick the answer of a fresh allocator (cold,
+    penalized first), to round-off. "weather": a walk from idle to 1.3 x the capacity;
+    "failures" (found by review): independent demands to 1.2 x, thrusters lost and back at
+    random, slew limits from 0 to 0.6 rad - a thruster lost since the last tick left rows of
+    its polygon in the warm start, dependent on its new box equalities, and the singular start
+    gave "infeasible" for demands that can be met."""
     specs = reference_layout()
     rng = np.random.default_rng(11)
     cap = np.array([2.1e6, 1.6e6, 8.0e7])
-    taus = 1.3 * cap * np.tanh(np.cumsum(rng.normal(0, 0.08, (150, 3)), axis=0))
+    ticks = 150 if walk == "weather" else 300
+    taus = 1.3 * cap * np.tanh(np.cumsum(rng.normal(0, 0.08, (ticks, 3)), axis=0))
     avail, slew = np.ones(5, bool), np.full(5, math.radians(9.0))
     warm = make_allocator(method, specs, slack_weight=DEFAULT_SLACK_WEIGHT)
     az = np.zeros(5)
     modes = set()
     for tau in taus:
+        if walk == "failures":
+            if rng.random() < 0.15:
+                avail = rng.random(5) < 0.75
+            tau = cap * rng.uniform(-1.2, 1.2, 3) * (rng.random() < 0.8)
+            slew = np.full(5, rng.choice([0.0, 0.01, 0.2, 0.6]))
         a = warm.allocate(tau, az, avail, slew)
         fresh = make_allocator(method, specs, slack_weight=DEFAULT_SLACK_WEIGHT)
         b = fresh.allocate(tau, az, avail, slew)
         assert warm.last_refined == fresh.last_refined  # type: ignore[attr-defined]
+        assert warm.last_solver_status == fresh.last_solver_status  # type: ignore[attr-defined]
         modes.add(warm.last_refined)  # type: ignore[attr-defined]
         np.testing.assert_allclose(a.thrust_N, b.thrust_N, rtol=0, atol=1e-7 * 8e5)
         np.testing.assert_allclose(a.azimuth_rad, b.azimuth_rad, rtol=0, atol=1e-7)
         az = a.azimuth_rad.copy()
     assert {"demand-exact", "penalized"} <= modes  # both orders were exercised
+
+
+def test_a_row_is_never_dropped_as_dependent_when_it_is_not() -> None:
+    """Found by review: the consistency test (least squares) and the rank cutoff (pivoted QR)
+    disagreed for a row 1e-11 from dependent, so a row that is not met was dropped and the
+    answer called optimal. x0 = 0 and x0 + 1e-11 x1 = 1 and 2 x0 = 0: only x1 = 1e11 meets
+    them; whatever the verdict, an "optimal" answer must meet every row."""
+    E = np.array([[1.0, 0.0], [1.0, 1e-11], [2.0, 0.0]])
+    e = np.array([0.0, 1.0, 0.0])
+    sol = solve_qp(np.eye(2), np.zeros(2), E, e, np.zeros((0, 2)), np.zeros(0))
+    if sol.status == OPTIMAL:
+        assert sol.x is not None and np.abs(E @ sol.x - e).max() <= 1e-9
+    else:
+        assert sol.status in (INFEASIBLE, FAILED)
+
+
+@FAST
+@given(random_qp(), st.data())
+def test_contradicting_rows_are_never_called_optimal(qp: tuple[np.ndarray, ...],
+                                                     data: Any) -> None:
+    """A random QP with a pair of rows no point meets (n x >= b and n x <= b - gap) added: the
+    verdict is infeasible (or numerical trouble), never an optimum."""
+    H, g, E, e, C, c = qp
+    m = H.shape[0]
+    n = np.array(data.draw(st.lists(st.floats(-2, 2), min_size=m, max_size=m)))
+    assume(float(np.abs(n).max()) > 0.1)
+    gap = data.draw(st.sampled_from([1e-6, 1e-3, 1.0]))
+    b = data.draw(st.floats(-3, 3))
+    C2 = np.vstack([C, n, -n])
+    c2 = np.concatenate([c, [b, -(b - gap)]])
+    sol = solve_qp(H, g, E, e, C2, c2)
+    assert sol.status in (INFEASIBLE, FAILED)
 
 
 def test_dp_probes_give_osqps_verdicts(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -39,7 +39,9 @@ INFEASIBLE = "infeasible"  # the rows cannot all be met
 FAILED = "failed"  # numerical trouble (singular KKT system, step cap): ask another solver
 
 DEFAULT_MAX_STEPS = 200
-_DEPENDENT_RTOL = 1e-12  # n_p^T z below this (relative to |n_p|^2 / max H_ii): n_p depends on N
+_DEPENDENT_RTOL = 1e-10  # n_p^T z below this (relative to n_p^T H^-1 n_p): n_p depends on N
+_RANK_RTOL = 1e-10  # pivoted QR: a diagonal below this (relative) is a dependent row
+_START_LIMIT = 1e8  # a warm start's point or multipliers beyond this: singular, start cold
 _RESIDUAL_RTOL = 1e-11  # a KKT solve whose backward error exceeds this is not trusted
 
 
@@ -99,6 +101,12 @@ def _dual_feasible_start(H: Floats, g: Floats, E: Floats, e: Floats, C: Floats, 
             active = []  # a dependent warm start: start cold
             continue
         x, lam = got
+        if active and max(float(np.abs(x).max()), float(np.abs(lam).max())) > _START_LIMIT:
+            # a start whose rows depend on the equalities (e.g. two polygon rows of an azimuth
+            # now on a ray): its KKT system is singular but for round-off, which LU's
+            # backward-error test lets through with a point and multipliers of ~1e16
+            active = []
+            continue
         if lam.size == 0 or float(lam.min()) >= -1e-9 * (1.0 + float(np.abs(lam).max())):
             return x, np.maximum(lam, 0.0), active, solves
         del active[int(np.argmin(lam))]
@@ -113,13 +121,15 @@ def _independent_equalities(E: Floats, e: Floats, tol: float) -> tuple[Floats, F
     directions), or a layout whose levers vanish."""
     if E.shape[0] == 0:
         return E, e
-    x, *_ = np.linalg.lstsq(E, e, rcond=None)
-    if float(np.max(np.abs(E @ x - e))) > tol * (1.0 + float(np.max(np.abs(e)))):
-        return None
     _q, r, piv = _qr(E.T, mode="economic", pivoting=True)
     d = np.abs(np.diag(r))
-    rank = int(np.sum(d > 1e-10 * max(float(d[0]) if d.size else 0.0, 1.0)))
+    rank = int(np.sum(d > _RANK_RTOL * max(float(d[0]) if d.size else 0.0, 1.0)))
     keep = np.sort(piv[:rank])
+    # consistent if the kept rows' least-norm solution meets every row (the same rank cutoff
+    # decides both, so a row is never dropped as dependent when it is not)
+    x = np.linalg.lstsq(E[keep], e[keep], rcond=None)[0] if rank else np.zeros(E.shape[1])
+    if float(np.max(np.abs(E @ x - e))) > tol * (1.0 + float(np.max(np.abs(e)))):
+        return None
     return E[keep], e[keep]
 
 
@@ -153,7 +163,11 @@ def solve_qp(H: Floats, g: Floats, E: Floats, e: Floats, C: Floats, c: Floats, *
     ``start_active``: inequality rows to start from (a warm start: the last tick's active set);
     rows whose multipliers come out negative are dropped, most negative first, until the start
     is dual feasible, as the method needs, and then the method goes on as from a cold start. The
-    optimum is unique, so the start changes the work, not the answer (beyond round-off).
+    optimum is unique, so the start changes the work, not the answer (beyond round-off). A start
+    whose point or multipliers exceed _START_LIMIT (its rows depend on the equalities) is not
+    used, and a warm start's verdict other than
+    OPTIMAL is checked from a cold start: a nearly singular start passes LU's backward-error
+    test with huge multipliers, and ended "infeasible" for problems that are not (review).
     ``feas_tol``: how far C x may fall below c at the answer (the scaled units of qp.py);
     ``max_steps``: a cap on the directions computed (FAILED beyond it; never reached in the
     allocator's problems, where a solve takes 1 to ~25). ``steps`` counts KKT solves.
@@ -162,6 +176,20 @@ def solve_qp(H: Floats, g: Floats, E: Floats, e: Floats, C: Floats, c: Floats, *
     to independent ones first; contradicting ones are INFEASIBLE.
     """
     first = list(dict.fromkeys(int(i) for i in start_active))
+    sol = _solve_equalities(H, g, E, e, C, c, first, feas_tol, max_steps)
+    if first and sol.status != OPTIMAL:
+        # a warm start's verdict of "infeasible" or trouble is not trusted: from a cold start
+        again = _solve_equalities(H, g, E, e, C, c, [], feas_tol, max_steps)
+        sol = QpSolution(again.status, again.x, sol.steps + again.steps, again.active)
+    if sol.status == OPTIMAL and sol.x is not None and not _meets_rows(E, e, C, c, sol.x,
+                                                                       feas_tol):
+        return QpSolution(FAILED, None, sol.steps)  # (a dropped equality not met after all)
+    return sol
+
+
+def _solve_equalities(H: Floats, g: Floats, E: Floats, e: Floats, C: Floats, c: Floats,
+                      first: list[int], feas_tol: float, max_steps: int) -> QpSolution:
+    """solve_qp from the start ``first``, the equalities reduced where they are dependent."""
     if E.shape[0] > H.shape[0]:  # more equalities than unknowns: dependent for sure
         reduced = _independent_equalities(E, e, feas_tol)
         if reduced is None:
@@ -182,7 +210,8 @@ def solve_qp(H: Floats, g: Floats, E: Floats, e: Floats, C: Floats, c: Floats, *
 def _solve(H: Floats, g: Floats, E: Floats, e: Floats, C: Floats, c: Floats, first: list[int],
            feas_tol: float, max_steps: int) -> QpSolution:
     """solve_qp with the equalities as given."""
-    hmax = float(np.max(np.abs(np.diag(H)), initial=1.0))
+    m = H.shape[0]
+    Hinv: Floats | None = None  # for the dependence test, computed when first needed
     start = _dual_feasible_start(H, g, E, e, C, c, first[:max(0, H.shape[0] - E.shape[0])])
     if start is None:
         return QpSolution(FAILED, None, 1)
@@ -209,7 +238,12 @@ def _solve(H: Floats, g: Floats, E: Floats, e: Floats, C: Floats, c: Floats, fir
             z, r = sol
             r_in = r[n_eq:]  # the inequalities' multipliers change by -t r_in
             curvature = float(n_p @ z)  # = z^T H z >= 0 since N z = 0
-            full = curvature > _DEPENDENT_RTOL * float(n_p @ n_p) / hmax
+            # n_p depends on the active rows when its part outside their span, in H's metric,
+            # is round-off: relative to the unprojected n_p^T H^-1 n_p; with as many rows as
+            # unknowns it depends on them for sure (whatever round-off leaves in z)
+            if Hinv is None:
+                Hinv = np.asarray(np.linalg.inv(H), dtype=np.float64)
+            full = N.shape[0] < m and curvature > _DEPENDENT_RTOL * float(n_p @ Hinv @ n_p)
             t1 = float(c[p] - n_p @ x) / curvature if full else np.inf
             t2, k = _blocking(lam, r_in)
             t = min(t1, t2)
@@ -233,5 +267,8 @@ def _solve(H: Floats, g: Floats, E: Floats, e: Floats, C: Floats, c: Floats, fir
             fresh = _minimum_on(H, g, E, e, C, c, active)
             if fresh is None:
                 return QpSolution(FAILED, None, steps)
-            x, lam = fresh[0], np.maximum(fresh[1], 0.0)
+            x, lam = fresh
+            if lam.size and float(lam.min()) < -1e-7 * (1.0 + float(np.abs(lam).max())):
+                return QpSolution(FAILED, None, steps)  # not the method's invariant: trouble
+            lam = np.maximum(lam, 0.0)
             break

@@ -173,7 +173,8 @@ class QpAllocator:
     ``shortfall_tol`` (1e-4, scaled, for status "ok").
 
     Diagnostics of the latest call: ``last_solver_status``, ``last_iterations``,
-    ``last_refined`` ("pinv-feasible", "demand-exact", "penalized" or "no").
+    ``last_refined`` ("pinv-feasible", "demand-exact", "penalized" or "no"); over all calls:
+    ``active_set_handovers`` (calls the active set handed to OSQP).
     """
 
     method = "qp"
@@ -275,6 +276,7 @@ class QpAllocator:
         # active-set solver: the last active sets, as row keys (row, or n_rows + row if upper)
         self._warm: dict[str, NDArray[np.int64]] = {}
         self._last_mode = "no"  # the kind of the last active-set answer (which to solve first)
+        self.active_set_handovers = 0  # calls the active set handed to OSQP (diagnostics)
         self._H_slack = 2.0 * np.diag(np.concatenate([g.col_weight / Q, np.ones(3)]))
         self._slack_cols = np.eye(3)
         self.last_solver_status = "not-run"  # diagnostics of the latest call
@@ -533,8 +535,15 @@ class QpAllocator:
         row keys: row, or n_rows + row for an upper bound).
         """
         eq = lo == hi
-        ids = np.concatenate([np.flatnonzero(~eq & (lo > -0.5 * _OSQP_INF)),
-                              lo.size + np.flatnonzero(~eq & (hi < 0.5 * _OSQP_INF))])
+        # rows on thrusters boxed to zero only (a lost or blocked thruster's polygon) are met
+        # by u = 0 and left out: kept, they depend on the box equalities, and a warm start that
+        # held one of them (the thruster available last tick) made a singular KKT system
+        m = self._geom.m
+        fixed = eq[:m] & (lo[:m] == 0.0)  # rows 0..m-1 are the box rows, one per column
+        idle = ~np.any(A[:, ~fixed] != 0.0, axis=1) & (lo <= 0.0) & (hi >= 0.0)
+        idle[:m] = False
+        ids = np.concatenate([np.flatnonzero(~eq & ~idle & (lo > -0.5 * _OSQP_INF)),
+                              lo.size + np.flatnonzero(~eq & ~idle & (hi < 0.5 * _OSQP_INF))])
         C = np.vstack([A, -A])[ids]  # key r: row r as A_r u >= l_r; n_rows + r: -A_r u >= -h_r
         c = np.concatenate([lo, -hi])[ids]
         rows = (ids, C, c, A[eq], lo[eq])
@@ -569,6 +578,7 @@ class QpAllocator:
 
     def _trouble(self) -> None:
         self.last_solver_status = "active-set: numerical trouble, OSQP asked"
+        self.active_set_handovers += 1  # (OSQP's status replaces the line above)
         self._last_mode = "no"
 
     def _start(self, key: str, ids: NDArray[np.int64]) -> list[int]:
