@@ -56,14 +56,22 @@ class QpSolution:
     active: tuple[int, ...] = ()
 
 
-def _kkt_solve(H: Floats, N: Floats, rhs_top: Floats, rhs_bottom: Floats
-               ) -> tuple[Floats, Floats] | None:
-    """(z, r) with H z + N^T r = rhs_top, N z = rhs_bottom; None if singular (dependent rows)."""
+def kkt_matrix(H: Floats, N: Floats) -> Floats:
+    """The KKT matrix [[H, N^T], [N, 0]] of min 1/2 x^T H x + g^T x subject to N x = b (also
+    qp.py's refinement)."""
     m, k = H.shape[0], N.shape[0]
     K = np.zeros((m + k, m + k))
     K[:m, :m] = H
     K[:m, m:] = N.T
     K[m:, :m] = N
+    return K
+
+
+def _kkt_solve(H: Floats, N: Floats, rhs_top: Floats, rhs_bottom: Floats
+               ) -> tuple[Floats, Floats] | None:
+    """(z, r) with H z + N^T r = rhs_top, N z = rhs_bottom; None if singular (dependent rows)."""
+    m = H.shape[0]
+    K = kkt_matrix(H, N)
     rhs = np.concatenate([rhs_top, rhs_bottom])
     _lu, _piv, sol, info = _dgesv(K, rhs)
     if info != 0 or not np.all(np.isfinite(sol)):
@@ -165,9 +173,9 @@ def solve_qp(H: Floats, g: Floats, E: Floats, e: Floats, C: Floats, c: Floats, *
     is dual feasible, as the method needs, and then the method goes on as from a cold start. The
     optimum is unique, so the start changes the work, not the answer (beyond round-off). A start
     whose point or multipliers exceed _START_LIMIT (its rows depend on the equalities) is not
-    used, and a warm start's verdict other than
-    OPTIMAL is checked from a cold start: a nearly singular start passes LU's backward-error
-    test with huge multipliers, and ended "infeasible" for problems that are not (review).
+    used, and a warm start's verdict other than OPTIMAL is checked from a cold start: a nearly
+    singular start passes LU's backward-error test with huge multipliers, and ended "infeasible"
+    for problems that are not (review).
     ``feas_tol``: how far C x may fall below c at the answer (the scaled units of qp.py);
     ``max_steps``: a cap on the directions computed (FAILED beyond it; never reached in the
     allocator's problems, where a solve takes 1 to ~25). ``steps`` counts KKT solves.

@@ -60,6 +60,7 @@ from azimuthsim.dp.allocation.active_set import (
     FAILED,
     OPTIMAL,
     QpSolution,
+    kkt_matrix,
     solve_qp,
 )
 from azimuthsim.dp.allocation.base import (
@@ -278,7 +279,6 @@ class QpAllocator:
         self._last_mode = "no"  # the kind of the last active-set answer (which to solve first)
         self.active_set_handovers = 0  # calls the active set handed to OSQP (diagnostics)
         self._H_slack = 2.0 * np.diag(np.concatenate([g.col_weight / Q, np.ones(3)]))
-        self._slack_cols = np.eye(3)
         self.last_solver_status = "not-run"  # diagnostics of the latest call
         self.last_iterations = 0
         self.last_refined = "no"
@@ -418,10 +418,7 @@ class QpAllocator:
     def _kkt(H: Floats, g: Floats, E: Floats, e: Floats) -> tuple[Floats, Floats] | None:
         """(x, nu) of min 1/2 x^T H x + g^T x s.t. E x = e; None if the equalities conflict."""
         m, k = H.shape[0], E.shape[0]
-        K = np.zeros((m + k, m + k))
-        K[:m, :m] = H
-        K[:m, m:] = E.T
-        K[m:, :m] = E
+        K = kkt_matrix(H, E)
         rhs = np.concatenate([-g, e])
         scale = 1.0 + float(np.abs(rhs).max())
 
@@ -614,7 +611,7 @@ class QpAllocator:
         ids, C, c, E_rows, e_rows = rows
         m = self._geom.m
         pen = solve_qp(self._H_slack, np.zeros(m + 3),
-                       np.vstack([np.hstack([self._geom.B_s, self._slack_cols]),
+                       np.vstack([np.hstack([self._geom.B_s, np.eye(3)]),
                                   np.hstack([E_rows, np.zeros((E_rows.shape[0], 3))])]),
                        np.concatenate([tau_s, e_rows]), np.hstack([C, np.zeros((C.shape[0], 3))]),
                        c, start_active=self._start("penalized", ids), feas_tol=_FEAS_TOL)
